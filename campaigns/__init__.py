@@ -1,0 +1,1 @@
+"""Campaign scripts, thin over the jaxsim library (issue 4)."""

@@ -1,0 +1,249 @@
+"""Configurations: TOML data files with a value, a unit and a source for every number.
+
+A configuration file looks like::
+
+    name = "test_stand"
+    axis = "rotary"                      # or "linear" (then kg, N, m instead of kg m^2, N m, rad)
+    [load]
+    inertia = { value = 325.0, unit = "kg m^2", source = "seed Table 24 (j_GC)" }
+
+The schema below is the single list of what a configuration may hold. Every key has
+its unit (rotary and linear), a physical constraint and a one-line meaning. Unknown
+sections or keys, missing required keys, wrong units and non-physical values are
+refused with a `ConfigError` that names the file and the key.
+
+Optional sections change the *structure* of the model (its number of degrees of
+freedom): without `transmission` the motor drives the load directly and rigidly;
+without `support` the bearing outer ring is the ground; `cold_structure` adds the
+MICADO cryostat cold structure on its own spring.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ConfigError",
+    "Config",
+    "Key",
+    "SCHEMA",
+    "list_configs",
+    "load_config",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message names file and key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Key:
+    rotary_unit: str
+    linear_unit: str
+    constraint: str  # positive | nonnegative | integer | fraction | any
+    meaning: str
+    required: bool = True
+
+
+def _k(unit, lin, constraint, meaning, required=True):
+    return Key(unit, lin, constraint, meaning, required)
+
+
+# Section -> key -> Key. Units are what the file must state; values are SI inside.
+SCHEMA: dict[str, dict[str, Key]] = {
+    "motor": {
+        "inertia": _k("kg m^2", "kg", "nonnegative", "rotor inertia J_M (physics.md §3)"),
+        "damping": _k("N m s/rad", "N s/m", "nonnegative", "motor viscous damping d_M"),
+        "torque_max": _k("N m", "N", "positive", "motor torque (force) saturation"),
+        "torque_time_constant": _k("s", "s", "positive", "first-order lag of the current/torque loop"),
+    },
+    "transmission": {
+        "hd_inertia": _k("kg m^2", "kg", "nonnegative", "Harmonic Drive inertia J_HD (motor side)"),
+        "hd_ratio": _k("1", "1", "positive", "Harmonic Drive ratio N1 = Z_HD"),
+        "stiffness": _k("N m/rad", "N/m", "positive", "HD + mesh stiffness k_HD at the HD output"),
+        "pinion_inertia": _k("kg m^2", "kg", "nonnegative", "pinion inertia J_P"),
+        "pinion_teeth": _k("1", "1", "integer", "pinion teeth Z_P"),
+        "gear_teeth": _k("1", "1", "integer", "gear wheel teeth Z_G; N2 = Z_G/Z_P"),
+    },
+    "load": {
+        "inertia": _k("kg m^2", "kg", "positive", "gear wheel + instrument (bearing inner ring) J_GC"),
+    },
+    "support": {
+        "inertia": _k("kg m^2", "kg", "positive", "bearing outer ring + support structure J_BF"),
+        "stiffness": _k("N m/rad", "N/m", "positive", "support stiffness to ground k_S"),
+        "damping": _k("N m s/rad", "N s/m", "nonnegative", "support damping to ground d_S"),
+    },
+    "cold_structure": {
+        "inertia": _k("kg m^2", "kg", "positive", "cryostat internal cold structure J_I"),
+        "stiffness": _k("N m/rad", "N/m", "positive", "cold-structure stiffness to the cryostat k_I"),
+        "damping": _k("N m s/rad", "N s/m", "nonnegative", "cold-structure damping d_I"),
+    },
+    "friction": {
+        "coulomb": _k("N m", "N", "nonnegative", "LuGre Coulomb level Fc (at the bearing)"),
+        "stiction": _k("N m", "N", "nonnegative", "LuGre static (breakaway) level Fs >= Fc"),
+        "viscous": _k("N m s/rad", "N s/m", "nonnegative", "viscous coefficient Fv"),
+        "stribeck_velocity": _k("rad/s", "m/s", "positive", "Stribeck velocity vs"),
+        "stribeck_exponent": _k("1", "1", "positive", "Stribeck exponent delta_s"),
+        "bristle_stiffness": _k("N m/rad", "N/m", "positive", "bristle stiffness sigma0"),
+        "bristle_damping": _k("N m s/rad", "N s/m", "nonnegative", "micro-damping sigma1 at rest"),
+        "microdamping_velocity": _k(
+            "rad/s", "m/s", "positive",
+            "velocity scale vd of sigma1(v) = sigma1 exp(-(v/vd)^2) (Canudas de Wit 1995)"),
+    },
+    "sensors": {
+        "encoder_resolution": _k("rad", "m", "nonnegative", "band-encoder quantisation step (0: none)"),
+        "encoder_noise": _k("rad", "m", "nonnegative", "band-encoder white noise, rms per sample"),
+        "motor_encoder_counts": _k("1", "1", "nonnegative", "motor encoder counts per revolution (0: ideal)"),
+        "torque_noise": _k("N m", "N", "nonnegative", "measured motor torque noise, rms per sample"),
+    },
+    "controller": {
+        "rate": _k("Hz", "Hz", "positive", "sampling rate of the discrete cascade"),
+        "substeps": _k("1", "1", "integer", "plant integration substeps per controller period"),
+        "position_gain": _k("1/s", "1/s", "positive", "position loop P gain Kp (bearing encoder)"),
+        "position_integral_gain": _k("1/s^2", "1/s^2", "nonnegative", "position loop I gain"),
+        "velocity_gain": _k(
+            "N m s/rad", "N s/m", "positive",
+            "velocity loop P gain Kv, referred to the bearing (motor side: Kv/N^2)"),
+        "velocity_integral_gain": _k(
+            "N m/rad", "N/m", "nonnegative", "velocity loop I gain, referred to the bearing"),
+        "velocity_feedforward": _k("1", "1", "fraction", "velocity feed-forward weight (0..1)"),
+        "torque_feedforward": _k("1", "1", "fraction", "inertia torque feed-forward weight (0..1)"),
+    },
+}
+
+OPTIONAL_SECTIONS = ("transmission", "support", "cold_structure")
+TOP_LEVEL = {"name", "description", "axis", "source"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    value: float
+    unit: str
+    source: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """A validated configuration: sections of `Entry`, plus where it came from."""
+
+    name: str
+    description: str
+    axis: str  # "rotary" | "linear"
+    sections: dict[str, dict[str, Entry]]
+    path: str
+
+    def has(self, section: str) -> bool:
+        return section in self.sections
+
+    def value(self, section: str, key: str) -> float:
+        return self.sections[section][key].value
+
+    def rows(self):
+        """(section, key, value, unit, source, meaning) for every parameter, for display."""
+        for section, entries in self.sections.items():
+            for key, entry in entries.items():
+                yield section, key, entry.value, entry.unit, entry.source, SCHEMA[section][key].meaning
+
+
+def _configs_dir():
+    return resources.files("jaxsim") / "configs"
+
+
+def list_configs() -> list[str]:
+    """Names of the configurations shipped with the package."""
+    return sorted(p.name[: -len(".toml")] for p in _configs_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def load_config(name_or_path: str | Path) -> Config:
+    """Load a shipped configuration by name, or a user's TOML file by path."""
+    text_path = str(name_or_path)
+    if text_path in list_configs():
+        resource = _configs_dir() / f"{text_path}.toml"
+        return parse_config(resource.read_text(encoding="utf-8"), f"{text_path} ({resource})")
+    path = Path(text_path)
+    if not path.exists():
+        raise ConfigError(
+            f"{text_path}: no such configuration; shipped ones are {', '.join(list_configs())}, "
+            "or give the path of a TOML file")
+    return parse_config(path.read_text(encoding="utf-8"), str(path))
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_value(where: str, key: Key, value: float) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: value {value!r} is not finite")
+    c = key.constraint
+    if c == "positive" and not value > 0:
+        raise ConfigError(f"{where}: must be > 0 ({key.meaning}), got {value!r}")
+    if c == "nonnegative" and not value >= 0:
+        raise ConfigError(f"{where}: must be >= 0 ({key.meaning}), got {value!r}")
+    if c == "integer" and not (value >= 1 and float(value).is_integer()):
+        raise ConfigError(f"{where}: must be a positive whole number ({key.meaning}), got {value!r}")
+    if c == "fraction" and not 0 <= value <= 1:
+        raise ConfigError(f"{where}: must lie in [0, 1] ({key.meaning}), got {value!r}")
+
+
+def parse_config(text: str, origin: str) -> Config:
+    """Parse and validate configuration TOML text; `origin` names it in errors."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{origin}: not valid TOML: {exc}") from None
+    unknown_top = [k for k, v in raw.items() if not isinstance(v, dict) and k not in TOP_LEVEL]
+    if unknown_top:
+        raise ConfigError(f"{origin}: unknown top-level key '{unknown_top[0]}' (allowed: {sorted(TOP_LEVEL)})")
+    axis = raw.get("axis", "rotary")
+    if axis not in ("rotary", "linear"):
+        raise ConfigError(f"{origin}: axis must be 'rotary' or 'linear', got {axis!r}")
+    name = raw.get("name", Path(origin.split(" ")[0]).stem)
+    sections: dict[str, dict[str, Entry]] = {}
+    for section, table in raw.items():
+        if not isinstance(table, dict):
+            continue
+        if section not in SCHEMA:
+            raise ConfigError(f"{origin}: unknown section [{section}] (known: {', '.join(SCHEMA)})")
+        entries = {}
+        for key, item in table.items():
+            where = f"{origin}: {section}.{key}"
+            if key not in SCHEMA[section]:
+                raise ConfigError(
+                    f"{where}: unknown key (known in [{section}]: {', '.join(SCHEMA[section])})")
+            spec = SCHEMA[section][key]
+            if not isinstance(item, dict) or set(item) - {"value", "unit", "source"}:
+                raise ConfigError(f"{where}: expected {{ value = ..., unit = \"...\", source = \"...\" }}")
+            for field in ("value", "unit", "source"):
+                if field not in item:
+                    raise ConfigError(f"{where}: missing '{field}'")
+            if not _is_number(item["value"]):
+                raise ConfigError(f"{where}: value must be a number, got {item['value']!r}")
+            expected_unit = spec.rotary_unit if axis == "rotary" else spec.linear_unit
+            if item["unit"] != expected_unit:
+                raise ConfigError(
+                    f"{where}: unit '{item['unit']}' but this {axis} key is in '{expected_unit}'")
+            if not str(item["source"]).strip():
+                raise ConfigError(f"{where}: empty source (give a seed section, a catalogue or 'estimate: why')")
+            value = float(item["value"])
+            _check_value(where, spec, value)
+            entries[key] = Entry(value, item["unit"], str(item["source"]))
+        for key, spec in SCHEMA[section].items():
+            if spec.required and key not in entries:
+                raise ConfigError(f"{origin}: {section}.{key}: missing ({spec.meaning}, in {spec.rotary_unit if axis == 'rotary' else spec.linear_unit})")
+        sections[section] = entries
+    for section in SCHEMA:
+        if section not in OPTIONAL_SECTIONS and section not in sections:
+            raise ConfigError(f"{origin}: missing section [{section}]")
+    if "cold_structure" in sections and "support" not in sections:
+        raise ConfigError(f"{origin}: [cold_structure] needs a [support] section")
+    fr = sections["friction"]
+    if fr["stiction"].value < fr["coulomb"].value:
+        raise ConfigError(f"{origin}: friction.stiction: must be >= friction.coulomb (Fs >= Fc)")
+    return Config(name=name, description=raw.get("description", ""), axis=axis,
+                  sections=sections, path=origin)

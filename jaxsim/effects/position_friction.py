@@ -1,0 +1,36 @@
+"""Position-dependent bearing friction (seed 6.3.1, 6.4, ch. 7).
+
+The seed's central open finding: the Stribeck curve measured at different bearing
+angles differs, so one curve cannot describe 360 deg. Two descriptions, combined:
+
+    Fc(theta) = Fc * (1 + fourier_c(theta)) * sector_c(theta)
+    Fs(theta) = Fs * (1 + fourier_s(theta)) * sector_s(theta)
+
+fourier_* are relative harmonics k = 1..K of the bearing angle (load distribution,
+support pads: a 4-point interface shows as k = 4); sector_* are tables of relative
+levels for S equal sectors, linearly interpolated around the circle (a Stribeck
+curve per sector, as the seed recommends).
+"""
+
+from .base import Effect, Param, fourier, periodic_interp
+
+_K = 4  # harmonics carried by default
+_S = 8  # sectors carried by default
+
+
+class PositionFriction(Effect):
+    name = "position_friction"
+    summary = "Coulomb and Stribeck levels periodic in bearing angle (Fourier + sector table)"
+    parameters = {
+        "coulomb_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fc"),
+        "coulomb_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fc"),
+        "stiction_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fs"),
+        "stiction_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fs"),
+        "sector_coulomb": Param((1.0,) * _S, "1", "Fc factor per equal sector, from 0 rad"),
+        "sector_stiction": Param((1.0,) * _S, "1", "Fs factor per equal sector, from 0 rad"),
+    }
+
+    def friction_levels(self, p, ctx, levels):
+        fc = (1 + fourier(ctx.theta, p["coulomb_cos"], p["coulomb_sin"])) * periodic_interp(ctx.theta, p["sector_coulomb"])
+        fs = (1 + fourier(ctx.theta, p["stiction_cos"], p["stiction_sin"])) * periodic_interp(ctx.theta, p["sector_stiction"])
+        return {**levels, "coulomb": levels["coulomb"] * fc, "stiction": levels["stiction"] * fs}

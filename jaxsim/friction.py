@@ -1,0 +1,87 @@
+"""LuGre bearing friction (physics.md §4; seed 5.3, 6.4; Olsson 1996 notation).
+
+    dz/dt = v - sigma0 |v| z / g(v)
+    g(v)  = Fc + (Fs - Fc) exp(-|v/vs|^delta_s)
+    T_f   = sigma0 z + sigma1(v) dz/dt + Fv v,   sigma1(v) = sigma1 exp(-(v/vd)^2)
+
+The velocity-dependent micro-damping sigma1(v) is Canudas de Wit et al. (1995)'s
+remedy: it keeps the damping of the bristles at rest (stick) but removes the
+sigma1 term in sliding, where a constant sigma1 of 2 sqrt(sigma0 J) turns the
+negative Stribeck slope into negative damping of the support mode (docs/model.md).
+
+`levels` is a dict with keys coulomb, stiction, viscous, stribeck_velocity,
+stribeck_exponent, bristle_stiffness, bristle_damping, microdamping_velocity
+(the [friction] section of a configuration), possibly modified by effects.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def _safe_abs_pow(x, exponent):
+    """|x|**exponent with finite gradients at x = 0 (for any exponent > 0)."""
+    ax = jnp.abs(x)
+    positive = ax > 0
+    return jnp.where(positive, jnp.where(positive, ax, 1.0) ** exponent, 0.0)
+
+
+def stribeck_level(levels: dict, v):
+    """g(v) = Fc + (Fs - Fc) exp(-|v/vs|^delta_s), N m."""
+    shape = _safe_abs_pow(v / levels["stribeck_velocity"], levels["stribeck_exponent"])
+    return levels["coulomb"] + (levels["stiction"] - levels["coulomb"]) * jnp.exp(-shape)
+
+
+def steady_state_friction(levels: dict, v):
+    """The Stribeck curve, seed eq. 79: sgn(v) g(v) + Fv v, N m."""
+    return jnp.sign(v) * stribeck_level(levels, v) + levels["viscous"] * v
+
+
+def microdamping(levels: dict, v):
+    """sigma1(v) = sigma1 exp(-(v/vd)^2), N m s/rad."""
+    return levels["bristle_damping"] * jnp.exp(-((v / levels["microdamping_velocity"]) ** 2))
+
+
+def _phi(x):
+    """(1 - exp(-x)) / x, -> 1 as x -> 0 (exact bristle update weight)."""
+    small = x < 1e-6
+    xs = jnp.where(small, 1.0, x)
+    return jnp.where(small, 1.0 - 0.5 * x + x * x / 6.0, -jnp.expm1(-xs) / xs)
+
+
+def _psi(x):
+    """(1 - phi(x)) / x = (x - 1 + exp(-x)) / x^2, -> 1/2 as x -> 0."""
+    small = x < 1e-3
+    xs = jnp.where(small, 1.0, x)
+    return jnp.where(small, 0.5 - x / 6.0 + x * x / 24.0, (xs + jnp.expm1(-xs)) / (xs * xs))
+
+
+class BristleStep:
+    """Exact bristle update over a step h with the relaxation rate frozen at v_n.
+
+    With a = sigma0 |v_n| / g(v_n) and x = a h, and the bristles driven by the mean
+    velocity v* over the step:
+        z_{n+1} = E z_n + h phi(x) v*,                      E = exp(-x)
+        (1/h) int T_f dt = T0 + Deff v*                     (exact for frozen a)
+        T0 = sigma0 phi z_n + sigma1 (E - 1) z_n / h
+        Deff = sigma0 h psi(x) + sigma1 phi(x) + Fv
+    Deff >= 0, so treating v* implicitly keeps the step unconditionally stable.
+    """
+
+    def __init__(self, levels: dict, z, v_n, h):
+        sigma0 = levels["bristle_stiffness"]
+        sigma1 = microdamping(levels, v_n)
+        a = sigma0 * jnp.abs(v_n) / stribeck_level(levels, v_n)
+        x = a * h
+        self.E = jnp.exp(-x)
+        self.phi = _phi(x)
+        self.h = h
+        self.z = z
+        self.T0 = sigma0 * self.phi * z + sigma1 * (self.E - 1.0) * z / h
+        self.Deff = sigma0 * h * _psi(x) + sigma1 * self.phi + levels["viscous"]
+
+    def mean_torque(self, v_star):
+        return self.T0 + self.Deff * v_star
+
+    def next_z(self, v_star):
+        return self.E * self.z + self.h * self.phi * v_star

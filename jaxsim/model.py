@@ -1,0 +1,121 @@
+"""A model = static structure (`Model`, hashable, the jit key) + a parameter pytree.
+
+    model, params = make_model(load_config("test_stand"), effects={"backlash": {"width": 9.7e-5}})
+
+`params` is a nested dict of arrays: the configuration's sections (SI values), the
+derived controller feed-forward inertia, a copy of the nominal friction for the
+model-based compensator, and one dict per added effect. Any leaf may carry a
+leading batch axis (campaigns vmap over it). Structure — which bodies exist,
+which effects are compiled in, the controller period and substeps, noise on or
+off — is static.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .config import Config
+from .effects import REGISTRY
+from .mechanics import Structure, bearing_referred_inertia
+
+COMPENSATIONS = ("none", "lugre")
+
+
+class Model(NamedTuple):
+    name: str
+    axis: str  # rotary | linear
+    structure: Structure
+    effects: tuple[str, ...]  # names in REGISTRY, applied in this order
+    dt: float  # s, controller period
+    substeps: int  # plant substeps per controller period
+    noise: bool  # sensor noise on
+    compensation: str  # none | lugre (model-based friction compensation in the torque loop)
+
+
+class EffectError(ValueError):
+    """An effect that does not exist, or a parameter it does not have."""
+
+
+def effect_params(name: str, overrides: dict | None = None, structure: Structure | None = None) -> dict:
+    """The parameters of effect `name`: its defaults with `overrides` applied and checked."""
+    if name not in REGISTRY:
+        raise EffectError(f"unknown effect '{name}' (registered: {', '.join(sorted(REGISTRY))})")
+    effect = REGISTRY[name]
+    if structure is not None:
+        for need in effect.requires:
+            if need == "transmission" and not structure.has_transmission:
+                raise EffectError(f"effect '{name}' needs a [transmission] section in the configuration")
+    p = effect.default_params()
+    for key, value in (overrides or {}).items():
+        if key not in effect.parameters:
+            raise EffectError(f"effect '{name}' has no parameter '{key}' (it has: {', '.join(effect.parameters)})")
+        arr = jnp.asarray(value, dtype=float)
+        if arr.ndim != p[key].ndim:
+            kind = "a list" if p[key].ndim else "a number"
+            raise EffectError(f"effect '{name}': parameter '{key}' must be {kind}")
+        p[key] = arr
+    message = effect.check(p) if hasattr(effect, "check") else None
+    if message:
+        raise EffectError(f"effect '{name}': {message}")
+    return p
+
+
+def make_model(config: Config, effects: dict[str, dict] | None = None, compensation: str = "none",
+               noise: bool = True, substeps: int | None = None) -> tuple[Model, dict]:
+    """Static model and parameter pytree from a validated configuration."""
+    if compensation not in COMPENSATIONS:
+        raise ValueError(f"compensation must be one of {COMPENSATIONS}, got {compensation!r}")
+    structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))
+    params = {section: {k: jnp.asarray(e.value) for k, e in entries.items()}
+              for section, entries in config.sections.items()}
+    controller = dict(params["controller"])
+    controller["feedforward_inertia"] = bearing_referred_inertia(structure, params)
+    params["controller"] = controller
+    params["compensator"] = dict(params["friction"])  # nominal model, unchanged by perturbations
+    effects = effects or {}
+    params["effects"] = {name: effect_params(name, ov, structure) for name, ov in effects.items()}
+    model = Model(
+        name=config.name,
+        axis=config.axis,
+        structure=structure,
+        effects=tuple(effects),
+        dt=1.0 / config.value("controller", "rate"),
+        substeps=int(substeps if substeps is not None else config.value("controller", "substeps")),
+        noise=bool(noise),
+        compensation=compensation,
+    )
+    return model, params
+
+
+def cast_params(params: dict, dtype) -> dict:
+    """The same parameter tree in another float dtype (float32 runs)."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), params)
+
+
+_SPLIT = re.compile(r",(?![^\[]*\])")
+
+
+def parse_effect_spec(spec: str) -> tuple[str, dict]:
+    """'backlash:width=9.7e-5' or 'position_friction:coulomb_cos=[0.1 0 0 0]' -> (name, overrides)."""
+    name, _, rest = spec.partition(":")
+    name = name.strip()
+    overrides = {}
+    if rest.strip():
+        for item in _SPLIT.split(rest):
+            key, eq, value = item.partition("=")
+            if not eq:
+                raise EffectError(f"--effect {spec}: expected key=value, got '{item}'")
+            value = value.strip()
+            try:
+                if value.startswith("["):
+                    numbers = value.strip("[]").replace(",", " ").split()
+                    overrides[key.strip()] = [float(x) for x in numbers]
+                else:
+                    overrides[key.strip()] = float(value)
+            except ValueError:
+                raise EffectError(f"--effect {spec}: '{key.strip()}' has a non-numeric value '{value}'") from None
+    return name, overrides

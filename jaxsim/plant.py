@@ -1,0 +1,170 @@
+"""The derotator plant: drive train + LuGre bearing + effects + motor torque loop.
+
+State is carried *relative to the reference* (error state): the body angles are
+q = r theta_ref(t) + dq and velocities p = r omega_ref(t) + dp, where r is the
+rigid-body motion per rad of bearing angle (K r = 0). The arcsec-level errors then
+live in small numbers, so float32 runs keep their meaning (absolute angles of
+order pi would carry 2e-7 rad of float32 rounding), and float64 loses nothing.
+
+Integration over one substep h (docs/model.md):
+- motor torque: exact first-order lag towards the (held) command;
+- bristles: exact exponential update with the relaxation rate frozen at v_n;
+- drive train: trapezoidal rule (A-stable, no numerical damping of the ~80 Hz
+  support and ~30 Hz HD modes), with the friction's velocity term implicit. The
+  friction only adds a rank-one term b b^T, so the linear solve is a precomputed
+  inverse plus a Sherman-Morrison correction: matrix-vector products per step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from .effects import REGISTRY, EffectContext
+from .friction import BristleStep, _phi
+from .mechanics import Mechanics, build_mechanics
+
+
+class PlantState(NamedTuple):
+    dq: jnp.ndarray  # (n,) body angles minus rigid reference motion, rad
+    dp: jnp.ndarray  # (n,) body velocities minus rigid reference motion, rad/s
+    z: jnp.ndarray  # () LuGre bristle deflection, rad
+    tau: jnp.ndarray  # () motor torque (output of the torque loop lag), N m
+
+
+class Reference(NamedTuple):
+    theta: jnp.ndarray  # rad
+    omega: jnp.ndarray  # rad/s
+    alpha: jnp.ndarray  # rad/s^2
+
+
+class Integrator(NamedTuple):
+    """Per-scenario constants of the substep, computed once before the time loop."""
+
+    mech: Mechanics
+    h: jnp.ndarray  # s
+    A0inv: jnp.ndarray  # (M + h/2 D + h^2/4 K)^-1
+    A1: jnp.ndarray  # M - h/2 D - h^2/4 K
+    A0inv_b: jnp.ndarray  # A0inv b
+    s: jnp.ndarray  # b^T A0inv b
+    Dr: jnp.ndarray  # D r (damping of the rigid reference motion)
+    Mr: jnp.ndarray  # M r
+
+
+def make_integrator(model, params: dict) -> Integrator:
+    mech = build_mechanics(model.structure, params)
+    h = jnp.asarray(model.dt / model.substeps, dtype=mech.M.dtype)
+    A0 = mech.M + 0.5 * h * mech.D + 0.25 * h * h * mech.K
+    A0inv = jnp.linalg.inv(A0)
+    A0inv_b = A0inv @ mech.b
+    return Integrator(mech=mech, h=h, A0inv=A0inv, A1=mech.M - 0.5 * h * mech.D - 0.25 * h * h * mech.K,
+                      A0inv_b=A0inv_b, s=mech.b @ A0inv_b, Dr=mech.D @ mech.r, Mr=mech.M @ mech.r)
+
+
+def initial_state(model, params: dict) -> PlantState:
+    """At rest on the reference (dq = 0), with the reference's initial velocity."""
+    n = model.structure.n_dof
+    dtype = jnp.result_type(params["load"]["inertia"])
+    zero = jnp.zeros((), dtype)
+    return PlantState(dq=jnp.zeros(n, dtype), dp=jnp.zeros(n, dtype), z=zero, tau=zero)
+
+
+def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, t, tau_mean, h) -> EffectContext:
+    mech = integ.mech
+    v = ref.omega + mech.b @ state.dp
+    twist = mech.mesh @ (state.dq + 0.5 * h * state.dp)  # mid-step estimate
+    return EffectContext(
+        t=t,
+        theta=ref.theta + mech.b @ state.dq,
+        v=v,
+        theta_gear=ref.theta + mech.gear @ state.dq,
+        theta_motor=mech.ratio * ref.theta + mech.motor @ state.dq,
+        mesh_twist=twist,
+        tau_motor=tau_mean,
+    )
+
+
+def friction_levels(model, params: dict, ctx: EffectContext) -> dict:
+    levels = params["friction"]
+    for name in model.effects:
+        levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
+    return levels
+
+
+def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau_command,
+                  t, ref0: Reference, ref1: Reference):
+    """Advance the plant by one substep h with the motor torque command held.
+
+    Returns (new state, mean bearing friction torque over the substep in N m)."""
+    mech, h = integ.mech, integ.h
+    # Torque loop: first-order lag, exact for a held command; mean torque over h.
+    x = h / params["motor"]["torque_time_constant"]
+    tau_mean = tau_command + (state.tau - tau_command) * _phi(x)
+    tau_next = tau_command + (state.tau - tau_command) * jnp.exp(-x)
+
+    ctx = effect_context(model, integ, state, ref0, t, tau_mean, h)
+    force = mech.B * tau_mean
+    for name in model.effects:
+        f = REGISTRY[name].force(params["effects"][name], ctx, params, mech)
+        if f is not None:
+            force = force + f
+    levels = friction_levels(model, params, ctx)
+    bristle = BristleStep(levels, state.z, ctx.v, h)
+
+    omega_mean = 0.5 * (ref0.omega + ref1.omega)
+    beta = 0.5 * h * bristle.Deff
+    b_dp = mech.b @ state.dp
+    rhs = (integ.A1 @ state.dp
+           + h * (force - integ.Dr * omega_mean - mech.K @ state.dq)
+           - integ.Mr * (ref1.omega - ref0.omega)
+           - h * mech.b * (bristle.T0 + bristle.Deff * omega_mean)
+           - beta * mech.b * b_dp)
+    y = integ.A0inv @ rhs
+    dp_next = y - integ.A0inv_b * (beta * (mech.b @ y) / (1.0 + beta * integ.s))
+    dq_next = state.dq + 0.5 * h * (state.dp + dp_next)
+    v_star = omega_mean + 0.5 * (b_dp + mech.b @ dp_next)
+    friction = bristle.mean_torque(v_star)
+    z_next = bristle.next_z(v_star)
+    return PlantState(dq=dq_next, dp=dp_next, z=z_next, tau=tau_next), friction
+
+
+class Measurement(NamedTuple):
+    """Sensor readings at a controller tick, in error form (relative to the reference)."""
+
+    position_error: jnp.ndarray  # theta_ref - band encoder reading, rad
+    motor_offset: jnp.ndarray  # motor encoder reading - N theta_ref, rad (motor shaft)
+    torque: jnp.ndarray  # measured motor torque, N m
+
+
+def _quantise(offset, value, step):
+    """Quantise offset + value to `step`, return it minus offset (step 0: none).
+
+    `offset` is the reference angle modulo the step: the quantiser sees the absolute
+    angle, but only the small error part is carried in the working dtype."""
+    safe = jnp.where(step > 0, step, 1.0)
+    q = jnp.round((offset + value) / safe) * safe - offset
+    return jnp.where(step > 0, q, value)
+
+
+def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t, noise) -> Measurement:
+    """Band encoder, motor encoder and torque sensor; `noise` = 2 standard normals."""
+    mech = integ.mech
+    sensors = params["sensors"]
+    ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
+    reading = mech.b @ state.dq  # band encoder minus theta_ref
+    for name in model.effects:
+        e = REGISTRY[name].encoder_error(params["effects"][name], ctx)
+        if e is not None:
+            reading = reading + e
+    torque = state.tau
+    if model.noise:
+        reading = reading + sensors["encoder_noise"] * noise[0]
+        torque = torque + sensors["torque_noise"] * noise[1]
+    res = sensors["encoder_resolution"]
+    reading = _quantise(jnp.mod(ref.theta, jnp.where(res > 0, res, 1.0)), reading, res)
+    counts = sensors["motor_encoder_counts"]
+    step_m = jnp.where(counts > 0, 2 * jnp.pi / jnp.where(counts > 0, counts, 1.0), 0.0)
+    motor_abs_ref = mech.ratio * ref.theta
+    motor = _quantise(jnp.mod(motor_abs_ref, jnp.where(step_m > 0, step_m, 1.0)), mech.motor @ state.dq, step_m)
+    return Measurement(position_error=-reading, motor_offset=motor, torque=torque)

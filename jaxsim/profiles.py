@@ -1,0 +1,85 @@
+"""Reference trajectories theta_ref(t) for the bearing; rate and acceleration by autodiff.
+
+Each profile is a pure function theta(p, t) of its parameter dict; `evaluate`
+returns (theta, omega, alpha) with forward-mode derivatives, so any new profile
+(a field-rotation track, say) needs only its angle.
+
+- constant:       omega_ref held at `velocity` after a raised-cosine start of `ramp` s
+- sine-velocity:  the seed's positioning test (6.3.3, Figs. 119-120):
+                  omega(t) = velocity/2 (1 - cos(2 pi t / period)), from rest, 0..velocity
+- reversal:       theta(t) = amplitude sin(2 pi t / period): velocity reversals
+- chirp:          theta(t) = amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration)))
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .plant import Reference
+
+
+def _constant(p, t):
+    v, tr = p["velocity"], p["ramp"]
+    ramp = v * (0.5 * t - tr / (2 * jnp.pi) * jnp.sin(jnp.pi * jnp.minimum(t, tr) / tr))
+    return jnp.where(t < tr, ramp, v * (t - 0.5 * tr))
+
+
+def _sine_velocity(p, t):
+    v, period = p["velocity"], p["period"]
+    w = 2 * jnp.pi / period
+    return 0.5 * v * (t - jnp.sin(w * t) / w)
+
+
+def _reversal(p, t):
+    return p["amplitude"] * jnp.sin(2 * jnp.pi * t / p["period"])
+
+
+def _chirp(p, t):
+    phase = p["f0"] * t + (p["f1"] - p["f0"]) * t * t / (2 * p["duration"])
+    return p["amplitude"] * jnp.sin(2 * jnp.pi * phase)
+
+
+# name -> (theta function, defaults {param: (value, unit, meaning)})
+PROFILES = {
+    "constant": (_constant, {
+        "velocity": (0.01, "rad/s", "held bearing velocity"),
+        "ramp": (2.0, "s", "duration of the raised-cosine start"),
+    }),
+    "sine-velocity": (_sine_velocity, {
+        "velocity": (0.0524, "rad/s", "peak velocity (3 deg/s: the ELT requirement, seed Table 2)"),
+        "period": (60.0, "s", "period of the velocity sine"),
+    }),
+    "reversal": (_reversal, {
+        "amplitude": (0.01, "rad", "position amplitude"),
+        "period": (10.0, "s", "period"),
+    }),
+    "chirp": (_chirp, {
+        "amplitude": (1e-4, "rad", "position amplitude"),
+        "f0": (0.1, "Hz", "start frequency"),
+        "f1": (50.0, "Hz", "end frequency"),
+        "duration": (20.0, "s", "sweep duration"),
+    }),
+}
+
+
+def profile_params(name: str, **overrides) -> dict:
+    """Defaults of profile `name` with `overrides` (unknown names refused)."""
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile '{name}' (known: {', '.join(PROFILES)})")
+    defaults = PROFILES[name][1]
+    unknown = set(overrides) - set(defaults)
+    if unknown:
+        raise ValueError(f"profile '{name}' has no parameter {sorted(unknown)} (it has {sorted(defaults)})")
+    return {k: jnp.asarray(overrides.get(k, spec[0]), dtype=float) for k, spec in defaults.items()}
+
+
+def evaluate(theta_fn, p: dict, t) -> Reference:
+    """(theta, d theta/dt, d2 theta/dt2) at t by nested forward-mode autodiff."""
+    one = jnp.ones_like(t)
+
+    def first(s):
+        return jax.jvp(lambda u: theta_fn(p, u), (s,), (one,))
+
+    (theta, omega), (_, alpha) = jax.jvp(first, (t,), (one,))
+    return Reference(theta, omega, alpha)

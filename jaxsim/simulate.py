@@ -1,0 +1,115 @@
+"""Closed-loop simulation: sensors -> controller -> plant substeps, on `lax.scan`.
+
+    model, params = make_model(load_config("test_stand"))
+    trace = simulate(model, params, "sine-velocity", profile_params("sine-velocity"),
+                     jax.random.PRNGKey(0), n_ticks=60_000)
+
+One scenario per call; batch with `jax.vmap` over params / profile params / keys.
+With `record=True` every tick's signals come back (a `Trace`); with `record=False`
+only running error statistics (`Summary`), so 10 000 scenarios x 120 s fit in memory.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .controller import controller_step, initial_controller_state
+from .plant import initial_state, make_integrator, measure, plant_substep
+from .profiles import PROFILES, evaluate
+
+
+class Trace(NamedTuple):
+    """Per controller tick, sampled at the tick before the command is applied."""
+
+    t: jnp.ndarray  # s
+    theta_ref: jnp.ndarray  # rad, commanded bearing angle
+    omega_ref: jnp.ndarray  # rad/s
+    alpha_ref: jnp.ndarray  # rad/s^2
+    encoder_error: jnp.ndarray  # rad, theta_ref - band encoder reading (what the loop sees)
+    bearing_error: jnp.ndarray  # rad, theta_ref - true inner-vs-outer ring angle
+    instrument_error: jnp.ndarray  # rad, theta_ref - true instrument (GC) angle vs ground: support twist included
+    motor_offset: jnp.ndarray  # rad, motor encoder reading - N theta_ref
+    omega_motor: jnp.ndarray  # rad/s, motor-encoder velocity (backward difference)
+    tau_measured: jnp.ndarray  # N m, measured motor torque
+    tau_command: jnp.ndarray  # N m, saturated torque command
+    friction: jnp.ndarray  # N m, true bearing friction (mean over the last substep)
+    velocity: jnp.ndarray  # rad/s, true bearing relative velocity
+    ratio: jnp.ndarray  # () total gear ratio N (motor angle = N theta_bearing)
+
+
+class Summary(NamedTuple):
+    """Running statistics of the encoder error (theta_ref - reading) over the ticks."""
+
+    n: jnp.ndarray
+    sum_error: jnp.ndarray  # rad
+    sum_error2: jnp.ndarray  # rad^2
+    max_error: jnp.ndarray  # rad
+    min_error: jnp.ndarray  # rad
+    max_abs_instrument_error: jnp.ndarray  # rad
+    max_abs_torque: jnp.ndarray  # N m (command)
+    finite: jnp.ndarray  # bool
+
+
+def _tick_noise(model, key, k, dtype):
+    if not model.noise:
+        return jnp.zeros(2, dtype)
+    return jax.random.normal(jax.random.fold_in(key, k), (2,), dtype)
+
+
+@partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
+def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: int, record: bool = True):
+    """Run `n_ticks` controller periods of the closed loop; see module docstring."""
+    theta_fn = PROFILES[profile][0]
+    dtype = jnp.result_type(params["load"]["inertia"])
+    integ = make_integrator(model, params)
+    mech = integ.mech
+    T = jnp.asarray(model.dt, dtype)
+    ref0 = evaluate(theta_fn, profile_p, jnp.zeros((), dtype))
+    state0 = initial_state(model, params)
+    cstate0 = initial_controller_state(params, ref0)
+
+    def tick(carry, k):
+        state, cstate, ref, acc = carry
+        t = k.astype(dtype) * T
+        meas = measure(model, params, integ, state, ref, t, _tick_noise(model, key, k, dtype))
+        cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio)
+        s = state
+        r0 = ref
+        friction = jnp.zeros((), dtype)
+        for j in range(model.substeps):
+            t0 = t + j * integ.h
+            r1 = evaluate(theta_fn, profile_p, t + (j + 1) * integ.h)
+            s, friction = plant_substep(model, params, integ, s, tau_cmd, t0, r0, r1)
+            r0 = r1
+        encoder_error = meas.position_error
+        bearing_error = -(mech.b @ state.dq)
+        instrument_error = -(mech.gear @ state.dq)
+        if record:
+            omega_motor = mech.ratio * 0.5 * (ref.omega + cstate.omega_ref) + (meas.motor_offset - cstate.motor_offset) / T
+            out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
+                        meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
+                        ref.omega + mech.b @ state.dp, mech.ratio)
+            acc_next = acc
+        else:
+            out = None
+            acc_next = Summary(
+                n=acc.n + 1,
+                sum_error=acc.sum_error + encoder_error,
+                sum_error2=acc.sum_error2 + encoder_error**2,
+                max_error=jnp.maximum(acc.max_error, encoder_error),
+                min_error=jnp.minimum(acc.min_error, encoder_error),
+                max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
+                max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
+                finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
+            )
+        return (s, cstate_next, r0, acc_next), out
+
+    zero = jnp.zeros((), dtype)
+    acc0 = Summary(jnp.zeros((), jnp.int32), zero, zero, jnp.full((), -jnp.inf, dtype), jnp.full((), jnp.inf, dtype),
+                   zero, zero, jnp.ones((), bool))
+    (state, cstate, _, acc), outs = jax.lax.scan(tick, (state0, cstate0, ref0, acc0), jnp.arange(n_ticks))
+    return outs if record else acc

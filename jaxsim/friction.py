@@ -53,7 +53,7 @@ def _psi(x):
     """(1 - phi(x)) / x = (x - 1 + exp(-x)) / x^2, -> 1/2 as x -> 0."""
     small = x < 1e-3
     xs = jnp.where(small, 1.0, x)
-    return jnp.where(small, 0.5 - x / 6.0 + x * x / 24.0, (xs + jnp.expm1(-xs)) / (xs * xs))
+    return jnp.where(small, 0.5 - x / 6.0 + x * x / 24.0, (1.0 + jnp.expm1(-xs) / xs) / xs)  # 0 at x = inf
 
 
 class BristleStep:
@@ -71,7 +71,9 @@ class BristleStep:
     def __init__(self, levels: dict, z, v_n, h):
         sigma0 = levels["bristle_stiffness"]
         sigma1 = microdamping(levels, v_n)
-        a = sigma0 * jnp.abs(v_n) / stribeck_level(levels, v_n)
+        g = stribeck_level(levels, v_n)
+        # No dry friction (g = 0, allowed by the schema): the bristles relax at once.
+        a = jnp.where(g > 0, sigma0 * jnp.abs(v_n) / jnp.where(g > 0, g, 1.0), jnp.inf)
         x = a * h
         self.E = jnp.exp(-x)
         self.phi = _phi(x)

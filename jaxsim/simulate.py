@@ -17,8 +17,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .controller import controller_step, initial_controller_state
-from .plant import initial_state, make_integrator, measure, plant_substep
+from .controller import ControllerState, controller_step, initial_controller_state
+from .plant import PlantState, Reference, initial_state, make_integrator, measure, plant_substep
 from .profiles import PROFILES, evaluate
 
 
@@ -60,17 +60,37 @@ def _tick_noise(model, key, k, dtype):
     return jax.random.normal(jax.random.fold_in(key, k), (2,), dtype)
 
 
+class Carry(NamedTuple):
+    """Everything the closed loop carries from one tick to the next."""
+
+    plant: PlantState
+    controller: ControllerState
+    ref: Reference  # reference at the start of the next tick
+    summary: Summary
+
+
+def initial_carry(model, params: dict, profile: str, profile_p: dict) -> Carry:
+    """At rest on the reference at t = 0."""
+    dtype = jnp.result_type(params["load"]["inertia"])
+    ref0 = evaluate(PROFILES[profile][0], profile_p, jnp.zeros((), dtype))
+    zero = jnp.zeros((), dtype)
+    summary = Summary(jnp.zeros((), jnp.int32), zero, zero, jnp.full((), -jnp.inf, dtype), jnp.full((), jnp.inf, dtype),
+                      zero, zero, jnp.ones((), bool))
+    return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, summary)
+
+
 @partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
-def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: int, record: bool = True):
-    """Run `n_ticks` controller periods of the closed loop; see module docstring."""
+def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Carry, first_tick, n_ticks: int,
+              record: bool = True):
+    """Advance the closed loop by `n_ticks` periods from `carry` (tick index `first_tick`).
+
+    Returns (carry, Trace of the ticks or None). Chunked runs (progress bars,
+    campaigns) call this repeatedly; the result equals one long call."""
     theta_fn = PROFILES[profile][0]
     dtype = jnp.result_type(params["load"]["inertia"])
     integ = make_integrator(model, params)
     mech = integ.mech
     T = jnp.asarray(model.dt, dtype)
-    ref0 = evaluate(theta_fn, profile_p, jnp.zeros((), dtype))
-    state0 = initial_state(model, params)
-    cstate0 = initial_controller_state(params, ref0)
 
     def tick(carry, k):
         state, cstate, ref, acc = carry
@@ -89,27 +109,31 @@ def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: i
         bearing_error = -(mech.b @ state.dq)
         instrument_error = -(mech.gear @ state.dq)
         if record:
-            omega_motor = mech.ratio * 0.5 * (ref.omega + cstate.omega_ref) + (meas.motor_offset - cstate.motor_offset) / T
+            omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
+                           + (meas.motor_offset - cstate.motor_offset) / T)
             out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
                         meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
                         ref.omega + mech.b @ state.dp, mech.ratio)
-            acc_next = acc
         else:
             out = None
-            acc_next = Summary(
-                n=acc.n + 1,
-                sum_error=acc.sum_error + encoder_error,
-                sum_error2=acc.sum_error2 + encoder_error**2,
-                max_error=jnp.maximum(acc.max_error, encoder_error),
-                min_error=jnp.minimum(acc.min_error, encoder_error),
-                max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
-                max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
-                finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
-            )
-        return (s, cstate_next, r0, acc_next), out
+        acc_next = Summary(
+            n=acc.n + 1,
+            sum_error=acc.sum_error + encoder_error,
+            sum_error2=acc.sum_error2 + encoder_error**2,
+            max_error=jnp.maximum(acc.max_error, encoder_error),
+            min_error=jnp.minimum(acc.min_error, encoder_error),
+            max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
+            max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
+            finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
+        )
+        return Carry(s, cstate_next, r0, acc_next), out
 
-    zero = jnp.zeros((), dtype)
-    acc0 = Summary(jnp.zeros((), jnp.int32), zero, zero, jnp.full((), -jnp.inf, dtype), jnp.full((), jnp.inf, dtype),
-                   zero, zero, jnp.ones((), bool))
-    (state, cstate, _, acc), outs = jax.lax.scan(tick, (state0, cstate0, ref0, acc0), jnp.arange(n_ticks))
-    return outs if record else acc
+    ticks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
+    return jax.lax.scan(tick, carry, ticks)
+
+
+def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: int, record: bool = True):
+    """Run `n_ticks` controller periods from rest: a `Trace` (record) or a `Summary`."""
+    carry = initial_carry(model, params, profile, profile_p)
+    carry, outs = run_ticks(model, params, profile, profile_p, key, carry, 0, n_ticks, record)
+    return outs if record else carry.summary

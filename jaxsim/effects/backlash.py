@@ -22,6 +22,9 @@ class Backlash(Effect):
         "width": Param(0.0, "rad", "total free play of the gear wheel at the bearing (20 arcsec = 9.7e-5 rad)"),
     }
 
+    def check(self, p):
+        return "width must be >= 0" if p["width"] < 0 else None
+
     def force(self, p, ctx, params, mech):
         half_gap = 0.5 * mech.n2 * p["width"]
         inside = jnp.clip(ctx.mesh_twist, -half_gap, half_gap)

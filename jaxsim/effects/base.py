@@ -47,6 +47,10 @@ class Effect:
     def default_params(self) -> dict:
         return {k: jnp.asarray(spec.default, dtype=float) for k, spec in self.parameters.items()}
 
+    def check(self, p: dict) -> str | None:
+        """A message if the parameters are inconsistent or non-physical, else None."""
+        return None
+
     def friction_levels(self, p: dict, ctx: EffectContext, levels: dict) -> dict:
         return levels
 
@@ -55,6 +59,13 @@ class Effect:
 
     def encoder_error(self, p: dict, ctx: EffectContext):
         return None
+
+
+def same_length(p: dict, *keys: str) -> str | None:
+    lengths = {k: p[k].shape[-1] for k in keys}
+    if len(set(lengths.values())) > 1:
+        return "parameters " + ", ".join(f"{k} ({n})" for k, n in lengths.items()) + " must have the same length"
+    return None
 
 
 def fourier(theta, cos_coefficients, sin_coefficients):

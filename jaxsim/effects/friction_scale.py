@@ -9,7 +9,7 @@ profile_time = (0, 10, 10.001, 20, 20.001), profile_factor = (1, 1, 2, 2, 4).
 
 import jax.numpy as jnp
 
-from .base import Effect, Param
+from .base import Effect, Param, same_length
 
 
 class FrictionScale(Effect):
@@ -20,6 +20,13 @@ class FrictionScale(Effect):
         "profile_time": Param((0.0,), "s", "times of the factor profile (increasing)"),
         "profile_factor": Param((1.0,), "1", "factor at those times, linear in between, held outside"),
     }
+
+    def check(self, p):
+        if p["factor"] < 0 or (p["profile_factor"] < 0).any():
+            return "friction factors must be >= 0"
+        if (jnp.diff(p["profile_time"]) <= 0).any():
+            return "profile_time must be strictly increasing"
+        return same_length(p, "profile_time", "profile_factor")
 
     def friction_levels(self, p, ctx, levels):
         k = p["factor"] * jnp.interp(ctx.t, p["profile_time"], p["profile_factor"])

@@ -9,7 +9,7 @@ gear's number of teeth (tooth passes per bearing revolution).
 
 import jax.numpy as jnp
 
-from .base import Effect, Param
+from .base import Effect, Param, same_length
 
 
 class MeshRipple(Effect):
@@ -20,6 +20,9 @@ class MeshRipple(Effect):
         "phase": Param((0.0, 0.0), "rad", "phase of each harmonic"),
         "teeth": Param(0.0, "1", "tooth passes per bearing revolution; 0: the configuration's gear_teeth"),
     }
+
+    def check(self, p):
+        return same_length(p, "amplitude", "phase")
 
     def force(self, p, ctx, params, mech):
         transmission = params.get("transmission")  # dict structure is static

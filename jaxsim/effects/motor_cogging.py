@@ -8,7 +8,7 @@ an extra motor torque (through the Harmonic Drive ratio onto E1).
 
 import jax.numpy as jnp
 
-from .base import Effect, Param
+from .base import Effect, Param, same_length
 
 
 class MotorCogging(Effect):
@@ -19,6 +19,9 @@ class MotorCogging(Effect):
         "phase": Param((0.0, 0.0), "rad", "phase of each harmonic"),
         "periods_per_rev": Param(6.0, "1", "cogging periods per motor revolution P"),
     }
+
+    def check(self, p):
+        return same_length(p, "amplitude", "phase")
 
     def force(self, p, ctx, params, mech):
         k = jnp.arange(1, p["amplitude"].shape[-1] + 1, dtype=jnp.result_type(ctx.theta_motor))

@@ -12,7 +12,7 @@ levels for S equal sectors, linearly interpolated around the circle (a Stribeck
 curve per sector, as the seed recommends).
 """
 
-from .base import Effect, Param, fourier, periodic_interp
+from .base import Effect, Param, fourier, periodic_interp, same_length
 
 _K = 4  # harmonics carried by default
 _S = 8  # sectors carried by default
@@ -29,6 +29,11 @@ class PositionFriction(Effect):
         "sector_coulomb": Param((1.0,) * _S, "1", "Fc factor per equal sector, from 0 rad"),
         "sector_stiction": Param((1.0,) * _S, "1", "Fs factor per equal sector, from 0 rad"),
     }
+
+    def check(self, p):
+        if (p["sector_coulomb"] < 0).any() or (p["sector_stiction"] < 0).any():
+            return "sector factors must be >= 0"
+        return (same_length(p, "coulomb_cos", "coulomb_sin") or same_length(p, "stiction_cos", "stiction_sin"))
 
     def friction_levels(self, p, ctx, levels):
         fc = (1 + fourier(ctx.theta, p["coulomb_cos"], p["coulomb_sin"])) * periodic_interp(ctx.theta, p["sector_coulomb"])

@@ -1,0 +1,1 @@
+"""Subcommands of `derot` (see jaxsim.cli)."""

@@ -1,0 +1,38 @@
+"""List the registered physical effects and their parameters (with units and meaning).
+
+Effects are added to a simulation with --effect NAME[:key=value,...]; at their
+default parameters they leave the plant unchanged. On a linear axis read rad as m
+and N m as N.
+
+Examples:
+  derot effects
+  derot effects backlash
+"""
+
+from __future__ import annotations
+
+NAME = "effects"
+HELP = "list the registered physical effects and their parameters"
+
+
+def add_arguments(p):
+    p.add_argument("name", nargs="?", help="show only this effect")
+
+
+def run(args) -> int:
+    from jaxsim.cli import UserError
+    from jaxsim.effects import REGISTRY
+
+    names = sorted(REGISTRY)
+    if args.name:
+        if args.name not in REGISTRY:
+            raise UserError(f"unknown effect '{args.name}' (registered: {', '.join(names)})")
+        names = [args.name]
+    for name in names:
+        effect = REGISTRY[name]
+        needs = f"  (needs: {', '.join(effect.requires)})" if effect.requires else ""
+        print(f"{name}: {effect.summary}{needs}")
+        for key, spec in effect.parameters.items():
+            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+            print(f"    {key:<16} default {str(default):<28} [{spec.unit}]  {spec.meaning}")
+    return 0

@@ -1,0 +1,167 @@
+"""Run the closed-loop derotator on a reference profile and write the run.
+
+The run is written in the measurement format (shared/spec/measurement-format.md):
+RUN.csv with t, theta (band encoder), tau_motor, theta_motor, omega_motor,
+theta_ref, plus simulation truths as extra columns, and the RUN.json sidecar with
+the configuration, effects, profile and seed used. SI units throughout.
+
+Profiles (bearing reference):
+  constant       velocity held after a smooth (raised-cosine) start of 2 s
+  sine-velocity  the seed's positioning test (6.3.3): omega = V/2 (1 - cos(2 pi t/P)), 0..V
+  reversal       theta = A sin(2 pi t/P): velocity reversals with stick phases
+  chirp          theta = A sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration))), f0 0.1 Hz to f1 50 Hz
+
+Examples:
+  derot simulate --config test_stand --profile sine-velocity --duration 60 --out run.csv
+  derot simulate --config test_stand --profile constant --velocity 0.002 \\
+        --effect backlash:width=9.7e-5 --effect "position_friction:coulomb_cos=[0.2 0 0 0.1]" --out run.csv
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+from pathlib import Path
+
+NAME = "simulate"
+HELP = "run the closed loop on a reference profile and write a measurement-format run"
+
+def add_arguments(p):
+    from jaxsim.profiles import PROFILES
+
+    p.add_argument("--config", default="test_stand",
+                   help="configuration name (derot config list) or path of a TOML file (default: test_stand)")
+    p.add_argument("--profile", choices=sorted(PROFILES), default="sine-velocity",
+                   help="reference profile (default: sine-velocity)")
+    p.add_argument("--velocity", type=float, metavar="RAD_PER_S",
+                   help="constant: held velocity (default 0.01); sine-velocity: peak velocity (default 0.0524 = 3 deg/s)")
+    p.add_argument("--amplitude", type=float, metavar="A",
+                   help="reversal/chirp: position amplitude in rad (m on a linear axis) (defaults 0.01, 1e-4)")
+    p.add_argument("--period", type=float, metavar="S",
+                   help="sine-velocity: velocity period (default 60 s); reversal: period (default 10 s)")
+    p.add_argument("--f0", type=float, metavar="HZ", help="chirp start frequency (default 0.1 Hz)")
+    p.add_argument("--f1", type=float, metavar="HZ", help="chirp end frequency (default 50 Hz)")
+    p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated time in s (default 60)")
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="rate of the written samples in Hz; must divide the controller rate (default: the controller rate)")
+    p.add_argument("--effect", action="append", default=[], metavar="NAME[:key=value,...]",
+                   help="add a physical effect (repeatable); list values as key=[a b c]; see derot effects in "
+                        "docs/effects.md; e.g. backlash:width=9.7e-5")
+    p.add_argument("--compensation", choices=["none", "lugre"], default="none",
+                   help="model-based friction compensation in the torque loop (default: none)")
+    p.add_argument("--no-noise", action="store_true", help="switch sensor noise off")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--out", required=True, metavar="RUN.csv", help="output CSV; the sidecar goes to RUN.json beside it")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def _git_revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=Path(__file__).parent, timeout=5).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run(args) -> int:
+    import jax
+    import numpy as np
+    from tqdm import tqdm
+
+    from jaxsim import ARCSEC, __version__
+    from jaxsim.cli import UserError
+    from jaxsim.config import load_config
+    from jaxsim.measurement import UNITS_LINEAR, UNITS_ROTARY, trace_columns, write_run
+    from jaxsim.model import make_model, parse_effect_spec
+    from jaxsim.profiles import profile_params
+    from jaxsim.simulate import initial_carry, run_ticks
+
+    config = load_config(args.config)
+    effects = {}
+    for spec in args.effect:
+        name, overrides = parse_effect_spec(spec)
+        if name in effects:
+            raise UserError(f"--effect {name} given twice")
+        effects[name] = overrides
+    model, params = make_model(config, effects=effects, compensation=args.compensation, noise=not args.no_noise)
+
+    keys = {"constant": ["velocity"], "sine-velocity": ["velocity", "period"], "reversal": ["amplitude", "period"],
+            "chirp": ["amplitude", "f0", "f1"]}[args.profile]
+    given = {k: getattr(args, k) for k in ("velocity", "amplitude", "period", "f0", "f1") if getattr(args, k) is not None}
+    stray = sorted(set(given) - set(keys))
+    if stray:
+        raise UserError(f"--{stray[0]} does not apply to profile {args.profile} (it takes {', '.join('--' + k for k in keys)})")
+    if args.profile == "chirp":
+        given["duration"] = args.duration
+    profile_p = profile_params(args.profile, **given)
+    if not args.duration > 0:
+        raise UserError(f"--duration must be > 0 s, got {args.duration}")
+    controller_rate = 1.0 / model.dt
+    decimate = 1
+    if args.rate is not None:
+        ratio = controller_rate / args.rate
+        if args.rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+            raise UserError(f"--rate {args.rate} Hz must divide the controller rate {controller_rate:g} Hz")
+        decimate = int(round(ratio))
+    n_ticks = int(round(args.duration / model.dt))
+
+    key = jax.random.PRNGKey(args.seed)
+    carry = initial_carry(model, params, args.profile, profile_p)
+    chunk = min(n_ticks, int(round(10.0 / model.dt)))  # 10 s of simulated time per call
+    pieces = []
+    done = 0
+    with tqdm(total=n_ticks * model.dt, unit="s", unit_scale=False, desc="simulate", disable=args.quiet,
+              bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]") as bar:
+        while done < n_ticks:
+            n = min(chunk, n_ticks - done)
+            carry, trace = run_ticks(model, params, args.profile, profile_p, key, carry, done, n, True)
+            pieces.append(jax.tree_util.tree_map(np.asarray, trace))
+            done += n
+            bar.update(n * model.dt)
+    trace = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.atleast_1d(x) for x in xs])
+                                   if np.ndim(xs[0]) else xs[0], *pieces)
+    columns = trace_columns(trace)
+    if not all(np.all(np.isfinite(v)) for v in columns.values()):
+        raise UserError("the simulation went non-finite (unstable parameters?); nothing written")
+    columns = {k: v[::decimate] for k, v in columns.items()}
+    units = UNITS_LINEAR if config.axis == "linear" else UNITS_ROTARY
+    sidecar = {
+        "config": config.name,
+        "description": f"derot simulate: {args.profile} profile, {args.duration:g} s, {config.description}",
+        "sign_convention": "counter-clockwise positive",
+        "axis": config.axis,
+        "units": {c: units[c] for c in columns},
+        "source": "simulation",
+        "simulation": {
+            "profile": args.profile,
+            "profile_params": {k: float(v) for k, v in profile_p.items()},
+            "effects": {name: {k: np.asarray(v).tolist() for k, v in p.items()} for name, p in params["effects"].items()},
+            "compensation": args.compensation,
+            "noise": not args.no_noise,
+            "seed": args.seed,
+            "controller_rate_hz": controller_rate,
+            "sample_rate_hz": controller_rate / decimate,
+            "substeps": model.substeps,
+            "duration_s": args.duration,
+        },
+        "configuration": {s: {k: {"value": e.value, "unit": e.unit, "source": e.source} for k, e in entries.items()}
+                          for s, entries in config.sections.items()},
+        "derot_version": __version__,
+        "git_revision": _git_revision(),
+    }
+    out = write_run(args.out, columns, sidecar,
+                    comments=[f"derot {__version__} simulate --config {config.name} --profile {args.profile}"])
+    if not args.quiet:
+        e = columns["theta_ref"] - columns["theta"]
+        settled = columns["t"] >= min(10.0, 0.2 * args.duration)
+        unit = "arcsec" if config.axis == "rotary" else "um"
+        scale = ARCSEC if config.axis == "rotary" else 1e-6
+        rms_all = math.sqrt(float(np.mean(e**2))) / scale
+        rms_settled = math.sqrt(float(np.mean(e[settled] ** 2))) / scale if settled.any() else float("nan")
+        print(f"wrote {out} and {out.with_suffix('.json')} ({len(e)} samples at {controller_rate / decimate:g} Hz)")
+        print(f"encoder error (theta_ref - theta): rms {rms_all:.3f} {unit} over the run, "
+              f"{rms_settled:.3f} {unit} after t = {min(10.0, 0.2 * args.duration):g} s; "
+              f"peak |e| {np.abs(e).max() / scale:.3f} {unit}; PtV {(e.max() - e.min()) / scale:.3f} {unit}")
+        print(f"peak |motor torque command| {np.abs(columns['tau_command']).max():.3g} "
+              f"{'N m' if config.axis == 'rotary' else 'N'} (limit {config.value('motor', 'torque_max'):g})")
+    return 0

@@ -63,7 +63,7 @@ def make_integrator(model, params: dict) -> Integrator:
 
 
 def initial_state(model, params: dict) -> PlantState:
-    """At rest on the reference (dq = 0), with the reference's initial velocity."""
+    """On the reference and moving with it (dq = dp = 0), bristles relaxed, torque zero."""
     n = model.structure.n_dof
     dtype = jnp.result_type(params["load"]["inertia"])
     zero = jnp.zeros((), dtype)

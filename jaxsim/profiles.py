@@ -9,6 +9,8 @@ returns (theta, omega, alpha) with forward-mode derivatives, so any new profile
                   omega(t) = velocity/2 (1 - cos(2 pi t / period)), from rest, 0..velocity
 - reversal:       theta(t) = amplitude sin(2 pi t / period): velocity reversals
 - chirp:          theta(t) = amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration)))
+- field:          the Nasmyth-A field rotation of a target (jaxsim.trajectory):
+                  theta(t) = F_N(dec, ha + OMEGA_EARTH t) - F_N(dec, ha)
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .plant import Reference
+from .trajectory import OMEGA_EARTH, nasmyth_field_rotation
 
 
 def _constant(p, t):
@@ -40,6 +43,17 @@ def _chirp(p, t):
     return p["amplitude"] * jnp.sin(2 * jnp.pi * phase)
 
 
+def _field(p, t):
+    refr = p["refraction"] > 0
+
+    def f_n(ha):
+        return jnp.where(refr, nasmyth_field_rotation(p["dec"], ha, with_refraction=True,
+                                                      pressure_hpa=p["pressure"], temperature_c=p["temperature"]),
+                         nasmyth_field_rotation(p["dec"], ha))
+
+    return f_n(p["ha"] + OMEGA_EARTH * t) - f_n(p["ha"])
+
+
 # name -> (theta function, defaults {param: (value, unit, meaning)})
 PROFILES = {
     "constant": (_constant, {
@@ -59,6 +73,13 @@ PROFILES = {
         "f0": (0.1, "Hz", "start frequency"),
         "f1": (50.0, "Hz", "end frequency"),
         "duration": (20.0, "s", "sweep duration"),
+    }),
+    "field": (_field, {
+        "dec": (-0.3, "rad", "target declination"),
+        "ha": (-0.1, "rad", "hour angle at the start"),
+        "refraction": (0.0, "1", "1: use the apparent (refracted) altitude"),
+        "pressure": (750.0, "hPa", "air pressure for the refraction"),
+        "temperature": (10.0, "degC", "air temperature for the refraction"),
     }),
 }
 

@@ -10,6 +10,8 @@ Profiles (bearing reference):
   sine-velocity  the seed's positioning test (6.3.3): omega = V/2 (1 - cos(2 pi t/P)), 0..V
   reversal       theta = A sin(2 pi t/P): velocity reversals with stick phases
   chirp          theta = A sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration))), f0 0.1 Hz to f1 50 Hz
+  field          the Nasmyth-A field rotation of a target at --dec DEG, starting at hour angle --ha HOURS
+                 (ELT site; theta_ref = F_N(t) - F_N(0), F_N = -q - a, counter-clockwise positive)
 
 Examples:
   derot simulate --config test_stand --profile sine-velocity --duration 60 --out run.csv
@@ -41,6 +43,8 @@ def add_arguments(p):
                    help="sine-velocity: velocity period (default 60 s); reversal: period (default 10 s)")
     p.add_argument("--f0", type=float, metavar="HZ", help="chirp start frequency (default 0.1 Hz)")
     p.add_argument("--f1", type=float, metavar="HZ", help="chirp end frequency (default 50 Hz)")
+    p.add_argument("--dec", type=float, metavar="DEG", help="field: target declination in degrees (default -17.2)")
+    p.add_argument("--ha", type=float, metavar="HOURS", help="field: hour angle at the start in hours (default -0.38)")
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated time in s (default 60)")
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="rate of the written samples in Hz; must divide the controller rate (default: the controller rate)")
@@ -86,13 +90,18 @@ def run(args) -> int:
     model, params = make_model(config, effects=effects, compensation=args.compensation, noise=not args.no_noise)
 
     keys = {"constant": ["velocity"], "sine-velocity": ["velocity", "period"], "reversal": ["amplitude", "period"],
-            "chirp": ["amplitude", "f0", "f1"]}[args.profile]
-    given = {k: getattr(args, k) for k in ("velocity", "amplitude", "period", "f0", "f1") if getattr(args, k) is not None}
+            "chirp": ["amplitude", "f0", "f1"], "field": ["dec", "ha"]}[args.profile]
+    given = {k: getattr(args, k) for k in ("velocity", "amplitude", "period", "f0", "f1", "dec", "ha")
+             if getattr(args, k) is not None}
     stray = sorted(set(given) - set(keys))
     if stray:
         raise UserError(f"--{stray[0]} does not apply to profile {args.profile} (it takes {', '.join('--' + k for k in keys)})")
     if args.profile == "chirp":
         given["duration"] = args.duration
+    if "dec" in given:
+        given["dec"] = math.radians(given["dec"])
+    if "ha" in given:
+        given["ha"] = given["ha"] * math.pi / 12.0
     profile_p = profile_params(args.profile, **given)
     if not args.duration > 0:
         raise UserError(f"--duration must be > 0 s, got {args.duration}")

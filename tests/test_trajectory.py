@@ -1,0 +1,75 @@
+"""Field rotation against ERFA (pyerfa), the independent reference."""
+
+import erfa
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsim.cli import main
+from jaxsim.profiles import PROFILES, evaluate, profile_params
+from jaxsim.trajectory import ELT_LATITUDE, OMEGA_EARTH, altitude, parallactic_angle
+
+LAT = float(ELT_LATITUDE)
+# Targets south of the zenith (dec < lat), near it, and north of it; both sides of the meridian.
+DECS = np.deg2rad([-80.0, -60.0, -40.0, -28.0, -21.0, -10.0, 0.0, 20.0, 45.0])
+HAS = np.deg2rad(np.linspace(-150.0, 150.0, 61))
+
+
+def _wrap(x):
+    return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_parallactic_and_altitude_match_erfa_on_a_grid():
+    dec, ha = np.meshgrid(DECS, HAS, indexing="ij")
+    q = np.asarray(jax.jit(parallactic_angle)(jnp.asarray(dec), jnp.asarray(ha)))
+    alt = np.asarray(jax.jit(altitude)(jnp.asarray(dec), jnp.asarray(ha)))
+    q_erfa = erfa.hd2pa(ha, dec, LAT)
+    _, el_erfa = erfa.hd2ae(ha, dec, LAT)
+    assert np.max(np.abs(_wrap(q - q_erfa))) < 1e-9
+    assert np.max(np.abs(alt - el_erfa)) < 1e-9
+
+
+@pytest.mark.parametrize("dec_deg,ha_hours", [(-60, -2.0), (-40, 1.0), (-21, -0.5), (0, 0.3), (20, -1.5)])
+def test_theta_ref_increments_equal_erfa_field_rotation(dec_deg, ha_hours):
+    dec, ha0 = np.deg2rad(dec_deg), ha_hours * np.pi / 12
+    t = np.linspace(0.0, 3600.0, 181)
+    p = profile_params("field", dec=dec, ha=ha0)
+    theta = np.asarray(jax.vmap(lambda s: evaluate(PROFILES["field"][0], p, s).theta)(jnp.asarray(t)))
+    ha = ha0 + OMEGA_EARTH * t
+    _, el = erfa.hd2ae(ha, dec, LAT)
+    f_n = -np.unwrap(erfa.hd2pa(ha, dec, LAT)) - el  # Nasmyth A: F_N = -q - a
+    assert np.max(np.abs(theta - (f_n - f_n[0]))) < 1e-9
+
+
+def test_rate_and_acceleration_are_derivatives_of_the_angle():
+    # Central differences of ERFA's F_N as the oracle for the autodiff rates.
+    dec, ha0 = np.deg2rad(-30.0), -0.4
+    p = profile_params("field", dec=dec, ha=ha0)
+    ref = evaluate(PROFILES["field"][0], p, jnp.asarray(100.0))
+    dt = 1.0
+
+    def f_n(t):
+        ha = ha0 + OMEGA_EARTH * t
+        return -erfa.hd2pa(ha, dec, LAT) - erfa.hd2ae(ha, dec, LAT)[1]
+
+    omega_fd = (f_n(100 + dt) - f_n(100 - dt)) / (2 * dt)
+    alpha_fd = (f_n(100 + dt) - 2 * f_n(100) + f_n(100 - dt)) / dt**2
+    assert float(ref.omega) == pytest.approx(omega_fd, rel=1e-6)
+    assert float(ref.alpha) == pytest.approx(alpha_fd, rel=1e-3)
+
+
+def test_trajectory_command_writes_columns_and_refuses_the_zenith(tmp_path, capsys):
+    out = tmp_path / "track.csv"
+    assert main(["trajectory", "--dec", "-40", "--ha", "-1", "--duration", "600", "--rate", "0.1", "--out", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "t,theta_ref,omega_ref,alpha_ref,alt,parallactic"
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape == (61, 6)
+    _, el = erfa.hd2ae(-np.pi / 12 + OMEGA_EARTH * data[:, 0], np.deg2rad(-40), LAT)
+    assert np.max(np.abs(data[:, 4] - el)) < 1e-9
+    bad = tmp_path / "zenith.csv"
+    assert main(["trajectory", "--dec", "-24.6", "--ha", "-0.05", "--duration", "600", "--zenith-limit", "2",
+                 "--out", str(bad)]) == 2
+    assert "zenith limit" in capsys.readouterr().err
+    assert not bad.exists()

@@ -83,3 +83,136 @@ def write_run(path: str | Path, columns: dict[str, np.ndarray], sidecar: dict, c
         json_path.unlink(missing_ok=True)
         raise
     return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading, with every bad-input case of the format refused by one clear message.
+
+REQUIRED = ("t", "theta")
+MAX_PLAUSIBLE_RATE = 5.0  # rad/s: 100x the derotator's 3 deg/s requirement (seed Table 2); faster = units?
+
+
+class MeasurementError(ValueError):
+    """A measurement file that breaks the format; the message names file, line/column and the problem."""
+
+
+class Run:
+    """A loaded run: float64 columns by name, the sidecar (or {}), and where it came from."""
+
+    def __init__(self, path: Path, columns: dict[str, np.ndarray], sidecar: dict, header_line: int):
+        self.path = path
+        self.columns = columns
+        self.sidecar = sidecar
+        self.header_line = header_line
+
+    def __contains__(self, name):
+        return name in self.columns
+
+    def __getitem__(self, name):
+        return self.columns[name]
+
+    @property
+    def axis(self) -> str:
+        return self.sidecar.get("axis", "rotary")
+
+
+def _sidecar(path: Path) -> dict:
+    side = path.with_suffix(".json")
+    if not side.exists():
+        return {}
+    try:
+        data = json.loads(side.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise MeasurementError(f"{side}:{exc.lineno}:{exc.colno}: sidecar is not valid JSON: {exc.msg}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise MeasurementError(f"{side}: sidecar 'format' must be \"{FORMAT}\"")
+    if data.get("version") != VERSION:
+        raise MeasurementError(f"{side}: sidecar version {data.get('version')!r} is not supported (only {VERSION})")
+    return data
+
+
+def read_run(path: str | Path) -> Run:
+    """Load RUN.csv (+ RUN.json); raise `MeasurementError` naming file, line and column on bad input."""
+    path = Path(path)
+    if not path.exists():
+        raise MeasurementError(f"{path}: no such file")
+    sidecar = _sidecar(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise MeasurementError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines) and (lines[i].startswith("#") or not lines[i].strip()):
+        i += 1
+    if i == len(lines):
+        raise MeasurementError(f"{path}: empty file (no header row)")
+    header_line = i + 1
+    names = [c.strip() for c in lines[i].split(",")]
+    seen = {}
+    for col, name in enumerate(names, start=1):
+        if not name:
+            raise MeasurementError(f"{path}:{header_line}:{col}: empty column name in the header")
+        if name in seen:
+            raise MeasurementError(f"{path}:{header_line}:{col}: duplicate column '{name}' (also column {seen[name]})")
+        seen[name] = col
+    for name in REQUIRED:
+        if name not in seen:
+            raise MeasurementError(f"{path}:{header_line}: missing required column '{name}' (header: {', '.join(names)})")
+    rows = []
+    for j in range(i + 1, len(lines)):
+        line = lines[j]
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if [c.strip() for c in cells] == names:
+            raise MeasurementError(f"{path}:{j + 1}: duplicate header row")
+        if len(cells) != len(names):
+            raise MeasurementError(f"{path}:{j + 1}: {len(cells)} fields, the header has {len(names)}")
+        row = []
+        for col, cell in enumerate(cells, start=1):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise MeasurementError(
+                    f"{path}:{j + 1}:{col}: non-numeric value {cell.strip()!r} in column '{names[col - 1]}'") from None
+            if not np.isfinite(value):
+                raise MeasurementError(f"{path}:{j + 1}:{col}: {cell.strip()} in column '{names[col - 1]}' (NaN/inf not allowed)")
+            row.append(value)
+        rows.append((j + 1, row))
+    if not rows:
+        raise MeasurementError(f"{path}: no data rows after the header (line {header_line})")
+    line_of = np.array([r[0] for r in rows])
+    data = np.array([r[1] for r in rows], dtype=np.float64)
+    columns = {name: data[:, k] for k, name in enumerate(names)}
+    t = columns["t"]
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        k = int(np.nonzero(steps <= 0)[0][0]) + 1
+        raise MeasurementError(f"{path}:{line_of[k]}:{seen['t']}: time not strictly increasing "
+                               f"(t = {t[k]!r} after {t[k - 1]!r})")
+    units = sidecar.get("units", {})
+    axis = sidecar.get("axis", "rotary")
+    expected = UNITS_LINEAR if axis == "linear" else UNITS_ROTARY
+    for name, unit in units.items():
+        if name in expected and name in columns and unit != expected[name]:
+            raise MeasurementError(f"{path.with_suffix('.json')}: column '{name}' declared in '{unit}', "
+                                   f"the format needs '{expected[name]}' (SI)")
+    if axis == "rotary":
+        for name in ("theta", "theta_ref", "theta_motor"):
+            if name not in columns or len(t) < 2:
+                continue
+            jumps = np.abs(np.diff(columns[name]))
+            limit = np.pi if name != "theta_motor" else np.inf
+            if (jumps > limit).any() and name != "theta_motor":
+                k = int(np.nonzero(jumps > limit)[0][0]) + 1
+                raise MeasurementError(f"{path}:{line_of[k]}:{seen[name]}: wrapped angle in '{name}': jump of "
+                                       f"{columns[name][k] - columns[name][k - 1]:+.4f} rad (angles must be unwrapped)")
+            if name != "theta_motor":
+                rate = jumps / steps
+                if rate.max() > MAX_PLAUSIBLE_RATE:
+                    k = int(np.argmax(rate)) + 1
+                    raise MeasurementError(
+                        f"{path}:{line_of[k]}:{seen[name]}: wrong units suspected in '{name}': {rate.max():.3g} rad/s "
+                        f"between samples, beyond any derotator speed (degrees or arcsec instead of rad?)")
+    return Run(path, columns, sidecar, header_line)

@@ -63,11 +63,18 @@ def make_integrator(model, params: dict) -> Integrator:
 
 
 def initial_state(model, params: dict) -> PlantState:
-    """On the reference and moving with it (dq = dp = 0), bristles relaxed, torque zero."""
+    """On the reference and moving with it (dq = dp = 0), bristles relaxed, torque zero;
+    effects may offset the initial angles (backlash: which flank the pinion rests on)."""
     n = model.structure.n_dof
     dtype = jnp.result_type(params["load"]["inertia"])
     zero = jnp.zeros((), dtype)
-    return PlantState(dq=jnp.zeros(n, dtype), dp=jnp.zeros(n, dtype), z=zero, tau=zero)
+    dq = jnp.zeros(n, dtype)
+    mech = build_mechanics(model.structure, params) if model.effects else None
+    for name in model.effects:
+        offset = REGISTRY[name].initial_offset(params["effects"][name], params, mech)
+        if offset is not None:
+            dq = dq + offset
+    return PlantState(dq=dq, dp=jnp.zeros(n, dtype), z=zero, tau=zero)
 
 
 def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, t, tau_mean, h) -> EffectContext:

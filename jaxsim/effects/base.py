@@ -7,6 +7,7 @@ function of one scenario:
     friction_levels(p, ctx, levels) -> levels   bearing friction parameters (LuGre)
     force(p, ctx, params, mech)     -> (n,)     generalised force on the bodies
     encoder_error(p, ctx)           -> rad      band-encoder reading error
+    initial_offset(p, params, mech) -> (n,)     initial body angles (e.g. which flank a gap starts on)
 
 `ctx` is an `EffectContext` (angles absolute, velocities, time). Effects that need
 a part of the drive train (backlash needs the pinion/gear mesh) say so in
@@ -58,6 +59,10 @@ class Effect:
         return None
 
     def encoder_error(self, p: dict, ctx: EffectContext):
+        return None
+
+    def initial_offset(self, p: dict, params: dict, mech):
+        """Offset of the initial body angles dq, rad (n,), or None: state the effect starts in."""
         return None
 
 

@@ -1,0 +1,29 @@
+"""Accuracy metrics of a tracking error over an exposure (physics.md §2, seed Table 2).
+
+Requirement: relative angular positioning accuracy during one 120 s exposure,
+<= 2 arcsec rms and <= 6 arcsec peak-to-valley.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import ARCSEC
+
+REQUIREMENT_RMS_ARCSEC = 2.0  # seed Table 2
+REQUIREMENT_PTV_ARCSEC = 6.0  # seed Table 2
+EXPOSURE_S = 120.0  # seed Table 2
+
+
+def window_stats(t, error_rad, start=-np.inf, stop=np.inf) -> dict:
+    """rms, peak-to-valley and max |e| of an error (rad) over start <= t < stop, in arcsec."""
+    t = np.asarray(t)
+    e = np.asarray(error_rad)[(t >= start) & (t < stop)] / ARCSEC
+    if e.size == 0:
+        raise ValueError(f"no samples in [{start}, {stop}) s")
+    return {"rms": float(np.sqrt(np.mean(e**2))), "ptv": float(e.max() - e.min()), "max_abs": float(np.abs(e).max()),
+            "mean": float(e.mean())}
+
+
+def meets_requirement(stats: dict) -> bool:
+    return stats["rms"] <= REQUIREMENT_RMS_ARCSEC and stats["ptv"] <= REQUIREMENT_PTV_ARCSEC

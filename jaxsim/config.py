@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -166,11 +167,18 @@ def load_config(name_or_path: str | Path) -> Config:
         resource = _configs_dir() / f"{text_path}.toml"
         return parse_config(resource.read_text(encoding="utf-8"), f"{text_path} ({resource})")
     path = Path(text_path)
-    if not path.exists():
+    if not path.is_file():
+        what = "is a directory, not a configuration" if path.is_dir() else "no such configuration"
         raise ConfigError(
-            f"{text_path}: no such configuration; shipped ones are {', '.join(list_configs())}, "
+            f"{text_path}: {what}; shipped ones are {', '.join(list_configs())}, "
             "or give the path of a TOML file")
-    return parse_config(path.read_text(encoding="utf-8"), str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text (TOML) file: {exc.reason} at byte {exc.start}") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    return parse_config(text, str(path))
 
 
 def _is_number(x: Any) -> bool:
@@ -196,10 +204,22 @@ def parse_config(text: str, origin: str) -> Config:
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{origin}: not valid TOML: {exc}") from None
+        # Quote the offending line, so the message names the key being written there.
+        where = re.search(r"at line (\d+)", str(exc))
+        lines = text.splitlines()
+        quoted = ""
+        if where and 1 <= int(where.group(1)) <= len(lines):
+            quoted = f"; line {where.group(1)}: {lines[int(where.group(1)) - 1].strip()[:120]}"
+        raise ConfigError(f"{origin}: not valid TOML: {exc}{quoted}") from None
+    for key, value in raw.items():
+        if key in SCHEMA and not isinstance(value, dict):
+            raise ConfigError(f"{origin}: '{key}' must be a table [{key}] of {{ value, unit, source }} entries")
     unknown_top = [k for k, v in raw.items() if not isinstance(v, dict) and k not in TOP_LEVEL]
     if unknown_top:
         raise ConfigError(f"{origin}: unknown top-level key '{unknown_top[0]}' (allowed: {sorted(TOP_LEVEL)})")
+    for key in TOP_LEVEL:
+        if key in raw and not isinstance(raw[key], str):
+            raise ConfigError(f"{origin}: top-level '{key}' must be a string, got {raw[key]!r}")
     axis = raw.get("axis", "rotary")
     if axis not in ("rotary", "linear"):
         raise ConfigError(f"{origin}: axis must be 'rotary' or 'linear', got {axis!r}")
@@ -235,7 +255,8 @@ def parse_config(text: str, origin: str) -> Config:
             entries[key] = Entry(value, item["unit"], str(item["source"]))
         for key, spec in SCHEMA[section].items():
             if spec.required and key not in entries:
-                raise ConfigError(f"{origin}: {section}.{key}: missing ({spec.meaning}, in {spec.rotary_unit if axis == 'rotary' else spec.linear_unit})")
+                unit = spec.rotary_unit if axis == "rotary" else spec.linear_unit
+                raise ConfigError(f"{origin}: {section}.{key}: missing ({spec.meaning}, in {unit})")
         sections[section] = entries
     for section in SCHEMA:
         if section not in OPTIONAL_SECTIONS and section not in sections:

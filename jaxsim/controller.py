@@ -47,7 +47,8 @@ def controller_step(model, params: dict, cstate: ControllerState, meas: Measurem
     # Motor-encoder velocity, bearing-referred: the backward difference of N theta_ref
     # over the period is N times the mean reference velocity (to O(T^2)).
     omega_meas = 0.5 * (ref.omega + cstate.omega_ref) + (meas.motor_offset - cstate.motor_offset) / (ratio * T)
-    omega_cmd = c["velocity_feedforward"] * ref.omega + c["position_gain"] * e + c["position_integral_gain"] * cstate.integral_position
+    omega_cmd = (c["velocity_feedforward"] * ref.omega + c["position_gain"] * e
+                 + c["position_integral_gain"] * cstate.integral_position)
     ev = omega_cmd - omega_meas
     torque = c["velocity_gain"] * ev + cstate.integral_velocity + c["torque_feedforward"] * c["feedforward_inertia"] * ref.alpha
     z_hat = cstate.z_hat

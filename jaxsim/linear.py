@@ -75,27 +75,49 @@ def linear_plant(model, params, friction: str = "sliding") -> control.StateSpace
     return control.ss(A, Bm, C, np.zeros((2, 1)))
 
 
+def _margins_from_response(loop, T, n=20000):
+    """(gain margin dB, phase margin deg, gain-crossover Hz) from a dense frequency response.
+
+    Every crossing is examined and the smallest margin kept (lightly damped modes can
+    cross several times); state-space evaluation avoids the precision loss of
+    transfer-function polynomials of high order."""
+    f = np.logspace(-3, np.log10(0.4999 / T), n)
+    H = np.asarray(loop(np.exp(2j * np.pi * f * T))).reshape(-1)
+    mag, ph = np.abs(H), np.angle(H)
+    gm = np.inf
+    for k in np.nonzero(np.diff(np.sign(ph)) != 0)[0]:  # phase crossings of +-180 deg (not of 0)
+        if abs(abs(ph[k]) - np.pi) < 0.5 and mag[k] > 0:
+            g = -20 * np.log10(mag[k])
+            if abs(g) < abs(gm):
+                gm = g
+    pm, wcp = np.inf, float("nan")
+    for k in np.nonzero(np.diff(np.sign(mag - 1)) != 0)[0]:  # gain crossings
+        p = abs(np.degrees(np.angle(-H[k])))  # distance of the phase from -180 deg
+        if p < abs(pm):
+            pm, wcp = p, f[k]
+    return float(gm), float(pm), float(wcp)
+
+
 def loop_margins(model, params, friction: str = "sliding") -> dict:
-    """Margins of the discrete cascade: velocity loop opened at the torque command with
-    the position loop open, and the position loop opened with the velocity loop closed.
+    """Margins of the discrete cascade as simulated (ZOH, no extra computation delay):
+    the velocity loop opened at the torque command with the position loop open, and the
+    position loop opened with the velocity loop closed.
 
     Returns {"velocity": (gain margin dB, phase margin deg, crossover Hz), "position": (...)}."""
     T = model.dt
     c = {k: float(v) for k, v in params["controller"].items()}
     plant = control.c2d(linear_plant(model, params, friction), T, method="zoh")
     z = control.tf([1.0, 0.0], [1.0], T)
-    delay = 1 / z  # command computed from the previous sample's measurement
-    to_motor = plant[1, 0]
-    to_encoder = plant[0, 0]
-    derivative = (1 - 1 / z) / T  # motor-encoder backward difference
-    pi_v = c["velocity_gain"] + c["velocity_integral_gain"] * T / (1 - 1 / z)
-    open_velocity = control.minreal(pi_v * delay * to_motor * derivative, verbose=False)
-    closed_velocity = control.feedback(pi_v * delay, to_motor * derivative)  # w_cmd -> torque
-    kp = c["position_gain"] + c["position_integral_gain"] * T / (1 - 1 / z)
-    open_position = control.minreal(kp * closed_velocity * to_encoder, verbose=False)
-
-    def margins(loop):
-        gm, pm, wcg, wcp = control.margin(loop)
-        return (20 * np.log10(gm) if np.isfinite(gm) and gm > 0 else float("inf"), float(pm), float(wcp) / (2 * np.pi))
-
-    return {"velocity": margins(open_velocity), "position": margins(open_position)}
+    ss = control.ss
+    derivative = ss((1 - 1 / z) / T)  # motor-encoder backward difference
+    pi_v = ss(c["velocity_gain"] + c["velocity_integral_gain"] * T / (1 - 1 / z))
+    to_encoder, to_motor = plant[0, 0], plant[1, 0]
+    open_velocity = pi_v * to_motor * derivative
+    closed_velocity = control.feedback(pi_v, to_motor * derivative)  # w_cmd -> torque
+    if c["position_integral_gain"]:
+        kp = ss(c["position_gain"] + c["position_integral_gain"] * T / (1 - 1 / z))
+    else:
+        kp = c["position_gain"]
+    open_position = kp * closed_velocity * to_encoder
+    return {"velocity": _margins_from_response(open_velocity, T),
+            "position": _margins_from_response(open_position, T)}

@@ -48,14 +48,14 @@ def test_simulate_writes_every_spec_column(tmp_path, profile, extra):
 
 
 def test_constant_profile_unwrapped_angle(tmp_path):
-    # 0.5 rad/s for 20 s passes 2 pi: the written angle must keep growing (not folded).
+    # 0.1 rad/s (the motor near 1900 rpm) for 70 s passes 2 pi: the written angle keeps growing.
     out = tmp_path / "fast.csv"
-    assert main(["simulate", "--profile", "constant", "--velocity", "0.5", "--duration", "20",
+    assert main(["simulate", "--profile", "constant", "--velocity", "0.1", "--duration", "70",
                  "--rate", "100", "--no-noise", "--out", str(out), "--quiet"]) == 0
     header, data = _read(out)
     theta = data[:, header.index("theta")]
     assert theta[-1] > 2 * np.pi and np.all(np.diff(theta) > 0)
-    assert len(theta) == 2000  # decimated to 100 Hz
+    assert len(theta) == 7000  # decimated to 100 Hz
 
 
 @pytest.mark.parametrize("argv,needle", [

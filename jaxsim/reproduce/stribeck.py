@@ -71,16 +71,21 @@ def run(out_dir: Path, quick: bool = False) -> Result:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    vv = np.linspace(-0.05, 0.05, 801)
-    ax.plot(velocities, torque, "o", label="simulated runs (mean N tau_motor)")
-    ax.plot(vv, stribeck_curve(vv, **fit.params), "-", label="least-squares fit of eq. 79")
-    ax.plot(vv, stribeck_curve(vv, **TABLE_23), "--", label="seed Table 23")
-    ax.set_xlabel("bearing velocity [rad/s]")
-    ax.set_ylabel("friction torque at the bearing [N m]")
-    ax.set_title("Stribeck curve of the test stand (cf. seed Fig. 117)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    vv = np.linspace(-0.05, 0.05, 2001)
+    fv = fit.params["viscous"]
+    for ax, minus_viscous in zip(axes, (False, True), strict=True):
+        shift = (lambda v: fv * v) if minus_viscous else (lambda v: 0.0 * v)
+        ax.plot(velocities, torque - shift(velocities), "o", label="simulated runs (mean N tau_motor)")
+        ax.plot(vv, stribeck_curve(vv, **fit.params) - shift(vv), "-", label="least-squares fit of eq. 79")
+        ax.plot(vv, stribeck_curve(vv, **TABLE_23) - shift(vv), "--", label="seed Table 23")
+        ax.set_xlabel("bearing velocity [rad/s]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("friction torque at the bearing [N m]")
+    axes[1].set_ylabel("friction torque - Fv v [N m]")
+    axes[0].set_title("Stribeck curve of the test stand (cf. seed Fig. 117)")
+    axes[1].set_title("without the viscous part: the Stribeck dip Fs -> Fc")
+    axes[0].legend(fontsize=8)
     fig.tight_layout()
     path = out_dir / "stribeck.png"
     fig.savefig(path, dpi=120)

@@ -16,10 +16,17 @@ the ELT is at lat < 0). So F_N never jumps by 2 pi within a track.
 
 The derotator command: the instrument turns with the field, so the bearing
 reference is theta_ref(t) = F_N(t) - F_N(0) (+ an offset), counter-clockwise positive.
+
+Rates: `field_rotation_rate` / `field_rotation_acceleration` (forward-mode autodiff in h,
+elementwise over (dec, h) grids); `max_field_rotation_rate` searches the sky outside a
+zenith-distance limit, `max_field_rotation_rate_closed_form` is its exact closed form
+omega cos(lat) sqrt(1 + 1/sin^2 zd) (derived from the seed's eqs. 9 and 16);
+`hour_angle_declination` inverts the alt/az transform (ERFA ae2hd).
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 # ELT, Cerro Armazones (physics.md §1).
@@ -69,3 +76,60 @@ def nasmyth_field_rotation(dec, ha, lat=ELT_LATITUDE, with_refraction=False, pre
 
 def zenith_distance(dec, ha, lat=ELT_LATITUDE):
     return jnp.pi / 2 - altitude(dec, ha, lat)
+
+
+# --- rates by autodiff, the inverse transform, and the rate bound for a zenith limit -----------------
+
+
+def _d_dha(f, ha):
+    """Elementwise d f / d ha by forward mode (f acts elementwise on ha)."""
+    return jax.jvp(f, (ha,), (jnp.ones_like(ha),))[1]
+
+
+def field_rotation_rate(dec, ha, lat=ELT_LATITUDE):
+    """dF_N/dt at Nasmyth A, rad/s: (dF_N/dh) OMEGA_EARTH (seed eq. 8), dF_N/dh by forward-mode
+    autodiff; elementwise over broadcast arrays dec, ha. Equals the seed's closed forms
+    (eqs. 9 and 16 with the azimuth counted from the south)."""
+    dec, ha = jnp.broadcast_arrays(jnp.asarray(dec, float), jnp.asarray(ha, float))
+    return OMEGA_EARTH * _d_dha(lambda h: nasmyth_field_rotation(dec, h, lat), ha)
+
+
+def field_rotation_acceleration(dec, ha, lat=ELT_LATITUDE):
+    """d2F_N/dt2 at Nasmyth A, rad/s^2 (nested forward mode; seed eqs. 10, 17)."""
+    dec, ha = jnp.broadcast_arrays(jnp.asarray(dec, float), jnp.asarray(ha, float))
+    return OMEGA_EARTH**2 * _d_dha(lambda h: _d_dha(lambda u: nasmyth_field_rotation(dec, u, lat), h), ha)
+
+
+def hour_angle_declination(az, alt, lat=ELT_LATITUDE):
+    """(hour angle, declination), rad, of the direction (az, alt): the inverse of the alt/az
+    transform, azimuth from the north through the east (ERFA ae2hd's convention)."""
+    sa, ca = jnp.sin(az), jnp.cos(az)
+    se, ce = jnp.sin(alt), jnp.cos(alt)
+    sp, cp = jnp.sin(lat), jnp.cos(lat)
+    x = -ca * ce * sp + se * cp
+    y = -sa * ce
+    z = ca * ce * cp + se * sp
+    return jnp.arctan2(y, x), jnp.arctan2(z, jnp.hypot(x, y))
+
+
+def max_field_rotation_rate(zenith_limit, lat=ELT_LATITUDE, n_azimuth: int = 7200):
+    """max |dF_N/dt| over the sky outside the zenith-distance limit, rad/s (autodiff rates).
+
+    The rate magnitude at fixed zenith distance zd is largest at the limit (it falls with zd,
+    see `max_field_rotation_rate_closed_form`), so the search runs along the circle zd =
+    zenith_limit over `n_azimuth` azimuths. `zenith_limit` scalar, rad."""
+    az = jnp.linspace(0.0, 2 * jnp.pi, n_azimuth, endpoint=False)
+    ha, dec = hour_angle_declination(az, jnp.pi / 2 - zenith_limit + 0.0 * az, lat)
+    return jnp.max(jnp.abs(field_rotation_rate(dec, ha, lat)))
+
+
+def max_field_rotation_rate_closed_form(zenith_limit, lat=ELT_LATITUDE):
+    """omega cos(lat) sqrt(1 + 1/sin^2 zd), rad/s: the exact maximum for a zenith-distance limit.
+
+    From the seed's eqs. 9 and 16 (azimuth A from the south): dq/dt = omega cos(lat) cos A / cos a
+    and da/dt = -omega cos(lat) sin A, so dF_N/dt = -(dq/dt) - (da/dt) =
+    omega cos(lat) (sin A - cos A / cos a). At fixed altitude a = 90 deg - zd its largest magnitude
+    over A is omega cos(lat) sqrt(1 + 1/cos^2 a), decreasing with zd; every azimuth of the circle
+    is reached by some (dec, h). Near the zenith it is omega cos(lat) / sin(zd), the rate at
+    transit (A = 0, da/dt = 0)."""
+    return OMEGA_EARTH * jnp.cos(lat) * jnp.sqrt(1.0 + 1.0 / jnp.sin(zenith_limit) ** 2)

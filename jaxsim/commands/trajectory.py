@@ -43,8 +43,8 @@ def run(args) -> int:
 
     from jaxsim.cli import UserError
     from jaxsim.measurement import _atomic_write
-    from jaxsim.profiles import evaluate, profile_params, PROFILES
-    from jaxsim.trajectory import altitude, parallactic_angle, refraction, OMEGA_EARTH
+    from jaxsim.profiles import PROFILES, evaluate, profile_params
+    from jaxsim.trajectory import OMEGA_EARTH, altitude, parallactic_angle, refraction
 
     if not -90 <= args.dec <= 90:
         raise UserError(f"--dec must lie in [-90, 90] degrees, got {args.dec}")

@@ -8,7 +8,8 @@ order pi would carry 2e-7 rad of float32 rounding), and float64 loses nothing.
 
 Integration over one substep h (docs/model.md):
 - motor torque: exact first-order lag towards the (held) command;
-- bristles: exact exponential update with the relaxation rate frozen at v_n;
+- bristles: exact exponential update with the relaxation rate frozen over the
+  substep, at the mean velocity predicted by a first solve (predictor-corrector);
 - drive train: trapezoidal rule (A-stable, no numerical damping of the ~80 Hz
   support and ~30 Hz HD modes), with the friction's velocity term implicit. The
   friction only adds a rank-one term b b^T, so the linear solve is a precomputed
@@ -117,20 +118,28 @@ def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau
         if f is not None:
             force = force + f
     levels = friction_levels(model, params, ctx)
-    bristle = BristleStep(levels, state.z, ctx.v, h)
 
     omega_mean = 0.5 * (ref0.omega + ref1.omega)
-    beta = 0.5 * h * bristle.Deff
     b_dp = mech.b @ state.dp
-    rhs = (integ.A1 @ state.dp
-           + h * (force - integ.Dr * omega_mean - mech.K @ state.dq)
-           - integ.Mr * (ref1.omega - ref0.omega)
-           - h * mech.b * (bristle.T0 + bristle.Deff * omega_mean)
-           - beta * mech.b * b_dp)
-    y = integ.A0inv @ rhs
-    dp_next = y - integ.A0inv_b * (beta * (mech.b @ y) / (1.0 + beta * integ.s))
+    base = (integ.A1 @ state.dp
+            + h * (force - integ.Dr * omega_mean - mech.K @ state.dq)
+            - integ.Mr * (ref1.omega - ref0.omega))
+
+    def solve(bristle):
+        # Trapezoidal step with the friction's velocity term implicit: (A0 + beta b b^T) dp' = rhs.
+        beta = 0.5 * h * bristle.Deff
+        rhs = base - h * mech.b * (bristle.T0 + bristle.Deff * omega_mean) - beta * mech.b * b_dp
+        y = integ.A0inv @ rhs
+        dp_next = y - integ.A0inv_b * (beta * (mech.b @ y) / (1.0 + beta * integ.s))
+        return dp_next, omega_mean + 0.5 * (b_dp + mech.b @ dp_next)
+
+    # Predictor: bristle relaxation rate and micro-damping at v_n; corrector: at the
+    # predicted mean velocity v*. Both solves are implicit (stable for any rate); the
+    # corrector makes the step second order (docs/integration-accuracy.md).
+    _, v_pred = solve(BristleStep(levels, state.z, ctx.v, h))
+    bristle = BristleStep(levels, state.z, v_pred, h)
+    dp_next, v_star = solve(bristle)
     dq_next = state.dq + 0.5 * h * (state.dp + dp_next)
-    v_star = omega_mean + 0.5 * (b_dp + mech.b @ dp_next)
     friction = bristle.mean_torque(v_star)
     z_next = bristle.next_z(v_star)
     return PlantState(dq=dq_next, dp=dp_next, z=z_next, tau=tau_next), friction

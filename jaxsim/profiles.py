@@ -7,7 +7,7 @@ returns (theta, omega, alpha) with forward-mode derivatives, so any new profile
 - constant:       omega_ref held at `velocity` after a raised-cosine start of `ramp` s
 - sine-velocity:  the seed's positioning test (6.3.3, Figs. 119-120):
                   omega(t) = velocity/2 (1 - cos(2 pi t / period)), from rest, 0..velocity
-- reversal:       theta(t) = amplitude sin(2 pi t / period): velocity reversals
+- reversal:       theta(t) = amplitude (sin(2 pi t / period + phase) - sin(phase)): velocity reversals
 - chirp:          theta(t) = amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration)))
 - field:          the Nasmyth-A field rotation of a target (jaxsim.trajectory):
                   theta(t) = F_N(dec, ha + OMEGA_EARTH t) - F_N(dec, ha)
@@ -35,7 +35,7 @@ def _sine_velocity(p, t):
 
 
 def _reversal(p, t):
-    return p["amplitude"] * jnp.sin(2 * jnp.pi * t / p["period"])
+    return p["amplitude"] * (jnp.sin(2 * jnp.pi * t / p["period"] + p["phase"]) - jnp.sin(p["phase"]))
 
 
 def _chirp(p, t):
@@ -67,6 +67,7 @@ PROFILES = {
     "reversal": (_reversal, {
         "amplitude": (0.01, "rad", "position amplitude"),
         "period": (10.0, "s", "period"),
+        "phase": (0.0, "rad", "phase at t = 0 (-pi/2: start from rest); theta(0) = 0 always"),
     }),
     "chirp": (_chirp, {
         "amplitude": (1e-4, "rad", "position amplitude"),

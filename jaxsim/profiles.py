@@ -61,7 +61,8 @@ PROFILES = {
         "ramp": (2.0, "s", "duration of the raised-cosine start"),
     }),
     "sine-velocity": (_sine_velocity, {
-        "velocity": (0.0524, "rad/s", "peak velocity (3 deg/s: the ELT requirement, seed Table 2)"),
+        "velocity": (2.5e-3, "rad/s", "peak velocity (0.145 deg/s: the largest ELT field-rotation rate outside a "
+                                        "1.5 deg zenith distance, derot reproduce field-rotation)"),
         "period": (60.0, "s", "period of the velocity sine"),
     }),
     "reversal": (_reversal, {

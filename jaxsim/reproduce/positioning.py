@@ -1,7 +1,8 @@
 """The sine-velocity positioning test of the test stand (seed 6.3.3, Figs. 119-121).
 
-The bearing follows omega(t) = V/2 (1 - cos(2 pi t / P)) from rest (V = 3 deg/s,
-P = 60 s: the range of ELT field-rotation speeds), 3 t dummy mass, the cascade of
+The bearing follows omega(t) = V/2 (1 - cos(2 pi t / P)) from rest (V = 2.5e-3 rad/s
+= 0.145 deg/s, P = 60 s: the seed's "whole range of velocities expected for the field
+rotation", up to the largest rate outside a 1.5 deg zenith distance), 3 t dummy mass, the cascade of
 Fig. 57. The error is theta_ref - band encoder, as the seed computed it. Backlash
 active: width 20 arcsec at the bearing (estimate: the seed gives no width, it
 attributes its ~20 arcsec start peak to the gear/pinion backlash), the pinion

@@ -53,8 +53,8 @@ def test_constant_profile_unwrapped_angle(tmp_path):
     assert main(["simulate", "--profile", "constant", "--velocity", "0.1", "--duration", "70",
                  "--rate", "100", "--no-noise", "--out", str(out), "--quiet"]) == 0
     header, data = _read(out)
-    theta = data[:, header.index("theta")]
-    assert theta[-1] > 2 * np.pi and np.all(np.diff(theta) > 0)
+    theta, t = data[:, header.index("theta")], data[:, header.index("t")]
+    assert theta[-1] > 2 * np.pi and np.all(np.diff(theta[t > 2.0]) > 0)  # after the 2 s raised-cosine start
     assert len(theta) == 7000  # decimated to 100 Hz
 
 

@@ -31,7 +31,7 @@ def run(out_dir: Path, quick: bool = False) -> Result:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    step = 10.0 if quick else 30.0
+    step = 15.0 if quick else 30.0
     duration = 4 * step
     steps = [step, 2 * step, 3 * step]
     times, factors = [0.0], [1.0]

@@ -133,3 +133,25 @@ def max_field_rotation_rate_closed_form(zenith_limit, lat=ELT_LATITUDE):
     is reached by some (dec, h). Near the zenith it is omega cos(lat) / sin(zd), the rate at
     transit (A = 0, da/dt = 0)."""
     return OMEGA_EARTH * jnp.cos(lat) * jnp.sqrt(1.0 + 1.0 / jnp.sin(zenith_limit) ** 2)
+
+
+def pointing_error_rotation(dec, ha, d_dec, lat=ELT_LATITUDE):
+    """Field-rotation error of a pointing error d_dec, seed eq. 22: F_N(dec) - F_N(dec + d_dec), rad."""
+    return nasmyth_field_rotation(dec, ha, lat) - nasmyth_field_rotation(dec + d_dec, ha, lat)
+
+
+def start_delay_rotation(dec, ha, delay, lat=ELT_LATITUDE):
+    """Field-rotation error of a start-time delay (s), seed eq. 23: F_N(h) - F_N(h + OMEGA_EARTH delay), rad."""
+    return nasmyth_field_rotation(dec, ha, lat) - nasmyth_field_rotation(dec, ha + OMEGA_EARTH * delay, lat)
+
+
+def commanded_minus_true_field(dec, ha, t, pointing_error=0.0, start_delay=0.0, lat=ELT_LATITUDE):
+    """Over an exposure from hour angle `ha`: the increment of the preset track (computed for
+    dec + pointing_error and started start_delay late, i.e. for hour angle ha + OMEGA_EARTH
+    start_delay) minus the increment of the true field rotation, rad. The derotator can only
+    follow the preset track, so this adds to its tracking error on the sky."""
+    h_cmd = ha + OMEGA_EARTH * start_delay
+    d_cmd = dec + pointing_error
+    commanded = nasmyth_field_rotation(d_cmd, h_cmd + OMEGA_EARTH * t, lat) - nasmyth_field_rotation(d_cmd, h_cmd, lat)
+    true = nasmyth_field_rotation(dec, ha + OMEGA_EARTH * t, lat) - nasmyth_field_rotation(dec, ha, lat)
+    return commanded - true

@@ -73,3 +73,43 @@ def test_trajectory_command_writes_columns_and_refuses_the_zenith(tmp_path, caps
                  "--out", str(bad)]) == 2
     assert "zenith limit" in capsys.readouterr().err
     assert not bad.exists()
+
+
+def _erfa_fn(dec, ha):
+    return -erfa.hd2pa(ha, dec, LAT) - erfa.hd2ae(ha, dec, LAT)[1]
+
+
+def test_pointing_error_and_start_delay_match_erfa_and_are_linear():
+    from jaxsim.trajectory import commanded_minus_true_field, pointing_error_rotation, start_delay_rotation
+
+    dec, ha = np.deg2rad(-35.0), -0.3
+    d_dec = np.deg2rad(1.0 / 3600)  # 1 arcsec pointing error
+    ours = float(pointing_error_rotation(dec, ha, d_dec))
+    assert ours == pytest.approx(_erfa_fn(dec, ha) - _erfa_fn(dec + d_dec, ha), abs=1e-12)
+    # Eq. 22 is linear in d_dec for small errors: twice the error, twice the rotation error.
+    assert float(pointing_error_rotation(dec, ha, 2 * d_dec)) == pytest.approx(2 * ours, rel=1e-4)
+    delay = 5.0  # s
+    ours_t = float(start_delay_rotation(dec, ha, delay))
+    assert ours_t == pytest.approx(_erfa_fn(dec, ha) - _erfa_fn(dec, ha + OMEGA_EARTH * delay), abs=1e-12)
+    # Over a 120 s exposure the preset-track error starts at zero and equals ERFA's increments.
+    t = np.array([0.0, 60.0, 120.0])
+    err = np.asarray(commanded_minus_true_field(dec, ha, jnp.asarray(t), d_dec, delay))
+    hc, dc = ha + OMEGA_EARTH * delay, dec + d_dec
+    expected = ((_erfa_fn(dc, hc + OMEGA_EARTH * t) - _erfa_fn(dc, hc))
+                - (_erfa_fn(dec, ha + OMEGA_EARTH * t) - _erfa_fn(dec, ha)))
+    assert err[0] == 0.0 and np.max(np.abs(err - expected)) < 1e-12
+
+
+def test_refraction_raises_the_apparent_altitude_by_the_standard_amount():
+    from jaxsim.trajectory import refraction
+
+    # Independent formula: Bennett (1982), R = 1/tan(h_app + 7.31/(h_app + 4.4)) arcmin for the
+    # apparent altitude; Saemundsson's inverse agrees with it to ~0.1 arcmin (Meeus, ch. 16).
+    for alt_deg in (10.0, 20.0, 45.0, 70.0):
+        r = np.rad2deg(float(refraction(np.deg2rad(alt_deg), 1010.0, 10.0))) * 60  # arcmin
+        h_app = alt_deg + r / 60
+        bennett = 1.0 / np.tan(np.deg2rad(h_app + 7.31 / (h_app + 4.4)))
+        assert r == pytest.approx(bennett, abs=0.1)
+    # Proportional to pressure; the ELT's ~750 hPa gives ~74 % of sea level.
+    ratio = float(refraction(np.deg2rad(30.0), 750.0, 10.0) / refraction(np.deg2rad(30.0), 1010.0, 10.0))
+    assert ratio == pytest.approx(750 / 1010, rel=1e-12)

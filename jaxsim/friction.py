@@ -16,14 +16,26 @@ stribeck_exponent, bristle_stiffness, bristle_damping, microdamping_velocity
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 
 def _safe_abs_pow(x, exponent):
-    """|x|**exponent with finite gradients at x = 0 (for any exponent > 0)."""
+    """|x|**exponent with finite gradients at x = 0 (for any exponent > 0).
+
+    An exponent of exactly 1 (the usual Stribeck exponent) skips the power: XLA on CPU
+    evaluates pow as a scalar libm call per element (derot bench: ~15 % of a tick).
+    The value is the same either way (pow(a, 1) = a); under vmap with a batched
+    exponent the cond becomes a select of both branches, as before."""
     ax = jnp.abs(x)
     positive = ax > 0
-    return jnp.where(positive, jnp.where(positive, ax, 1.0) ** exponent, 0.0)
+
+    def general(ax):
+        return jnp.where(positive, jnp.where(positive, ax, 1.0) ** exponent, 0.0)
+
+    if jnp.ndim(exponent) == 0:
+        return jax.lax.cond(exponent == 1.0, lambda ax: jnp.where(positive, ax, 0.0), general, ax)
+    return general(ax)
 
 
 def stribeck_level(levels: dict, v):
@@ -56,6 +68,19 @@ def _psi(x):
     return jnp.where(small, 0.5 - x / 6.0 + x * x / 24.0, (1.0 + jnp.expm1(-xs) / xs) / xs)  # 0 at x = inf
 
 
+def _phi_psi(x):
+    """(_phi(x), _psi(x)) with one expm1 between them (the same values: where a series
+    is not used, expm1 is evaluated at x itself in both). expm1 is the costliest
+    operation of the substep on CPU."""
+    em1 = jnp.expm1(-x)
+    small = x < 1e-6
+    phi = jnp.where(small, 1.0 - 0.5 * x + x * x / 6.0, -em1 / jnp.where(small, 1.0, x))
+    small = x < 1e-3
+    xs = jnp.where(small, 1.0, x)
+    psi = jnp.where(small, 0.5 - x / 6.0 + x * x / 24.0, (1.0 + em1 / xs) / xs)
+    return phi, psi
+
+
 class BristleStep:
     """Exact bristle update over a step h with the relaxation rate frozen at v_n.
 
@@ -76,11 +101,11 @@ class BristleStep:
         a = jnp.where(g > 0, sigma0 * jnp.abs(v_n) / jnp.where(g > 0, g, 1.0), jnp.inf)
         x = a * h
         self.E = jnp.exp(-x)
-        self.phi = _phi(x)
+        self.phi, psi = _phi_psi(x)
         self.h = h
         self.z = z
         self.T0 = sigma0 * self.phi * z + sigma1 * (self.E - 1.0) * z / h
-        self.Deff = sigma0 * h * _psi(x) + sigma1 * self.phi + levels["viscous"]
+        self.Deff = sigma0 * h * psi + sigma1 * self.phi + levels["viscous"]
 
     def mean_torque(self, v_star):
         return self.T0 + self.Deff * v_star

@@ -53,12 +53,13 @@ class Mechanics(NamedTuple):
 def build_mechanics(structure: Structure, p: dict) -> Mechanics:
     """Matrices of the drive train from the parameter tree (differentiable in p)."""
     n = structure.n_dof
-    e = jnp.eye(n)
+    dtype = jnp.result_type(p["load"]["inertia"])  # float32 parameters give float32 matrices
+    e = jnp.eye(n, dtype=dtype)
     gc = structure.index("GC")
     motor, load = p["motor"], p["load"]
-    M = jnp.zeros((n, n))
-    D = jnp.zeros((n, n))
-    K = jnp.zeros((n, n))
+    M = jnp.zeros((n, n), dtype)
+    D = jnp.zeros((n, n), dtype)
+    K = jnp.zeros((n, n), dtype)
     if structure.has_transmission:
         tr = p["transmission"]
         e1 = structure.index("E1")
@@ -78,15 +79,15 @@ def build_mechanics(structure: Structure, p: dict) -> Mechanics:
         k_mesh = tr["stiffness"]
     else:
         # Direct, rigid drive: the motor turns the load itself.
-        n2 = jnp.asarray(1.0)
+        n2 = jnp.asarray(1.0, dtype)
         M = M + (motor["inertia"] + load["inertia"]) * jnp.outer(e[gc], e[gc])
         D = D + motor["damping"] * jnp.outer(e[gc], e[gc])
-        mesh = jnp.zeros(n)
+        mesh = jnp.zeros(n, dtype)
         B = e[gc]
         motor_row = e[gc]
         r = e[gc]
-        ratio = jnp.asarray(1.0)
-        k_mesh = jnp.asarray(0.0)
+        ratio = jnp.asarray(1.0, dtype)
+        k_mesh = jnp.asarray(0.0, dtype)
     b = e[gc]
     if structure.has_support:
         bf = structure.index("BF")

@@ -54,6 +54,9 @@ class Summary(NamedTuple):
     finite: jnp.ndarray  # bool
 
 
+NOISE_CHUNK = 16  # ticks whose sensor noise is drawn at once (run_ticks)
+
+
 def _tick_noise(model, key, k, dtype):
     if not model.noise:
         return jnp.zeros(2, dtype)
@@ -92,10 +95,11 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
     mech = integ.mech
     T = jnp.asarray(model.dt, dtype)
 
-    def tick(carry, k):
+    def tick(carry, x):
+        k, noise = x if model.noise else (x, _tick_noise(model, key, x, dtype))
         state, cstate, ref, acc = carry
         t = k.astype(dtype) * T
-        meas = measure(model, params, integ, state, ref, t, _tick_noise(model, key, k, dtype))
+        meas = measure(model, params, integ, state, ref, t, noise)
         cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio)
         s = state
         r0 = ref
@@ -129,7 +133,28 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
         return Carry(s, cstate_next, r0, acc_next), out
 
     ticks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
-    return jax.lax.scan(tick, carry, ticks)
+    if not model.noise:
+        return jax.lax.scan(tick, carry, ticks)
+
+    # The sensor noise of NOISE_CHUNK ticks is drawn together, ahead of them: the same
+    # numbers as drawing it inside each tick (fold_in(key, k)), but on CPU XLA would run
+    # the threefry hash as a small loop every tick and recompute erf_inv in each consumer
+    # of the reading (derot bench: the noise then cost ~40 % of the tick).
+    def chunk(carry, ks):
+        noise = jax.vmap(lambda k: _tick_noise(model, key, k, dtype))(ks)
+        return jax.lax.scan(tick, carry, (ks, noise))
+
+    n_chunks, rest = divmod(n_ticks, NOISE_CHUNK)
+    parts = []
+    if n_chunks:
+        carry, outs = jax.lax.scan(chunk, carry, ticks[:n_chunks * NOISE_CHUNK].reshape(n_chunks, NOISE_CHUNK))
+        parts.append(jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), outs))
+    if rest or not n_chunks:
+        carry, outs = chunk(carry, ticks[n_chunks * NOISE_CHUNK:])
+        parts.append(outs)
+    if len(parts) == 2:
+        return carry, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), *parts)
+    return carry, parts[0]
 
 
 def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: int, record: bool = True):

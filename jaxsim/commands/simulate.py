@@ -36,7 +36,8 @@ def add_arguments(p):
     p.add_argument("--profile", choices=sorted(PROFILES), default="sine-velocity",
                    help="reference profile (default: sine-velocity)")
     p.add_argument("--velocity", type=float, metavar="RAD_PER_S",
-                   help="constant: held velocity (default 0.01); sine-velocity: peak velocity (default 2.5e-3 = 0.145 deg/s, the largest "
+                   help="constant: held velocity (default 0.01); sine-velocity: peak velocity "
+                        "(default 2.5e-3 = 0.145 deg/s, the largest "
                         "field-rotation rate outside 1.5 deg zenith distance)")
     p.add_argument("--amplitude", type=float, metavar="A",
                    help="reversal/chirp: position amplitude in rad (m on a linear axis) (defaults 0.01, 1e-4)")

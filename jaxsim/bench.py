@@ -1,0 +1,353 @@
+"""Throughput of the closed-loop simulation: JAX (float64, float32) against plain numpy.
+
+One *scenario-step* is one scenario advanced by one controller period (1 ms on the
+test stand: sensors, controller and `substeps` plant substeps). `run_bench` times
+
+- ``jax``:              `jaxsim.simulate.simulate(record=False)`, `jax.vmap` over the
+                        scenarios, jitted; the batch sharded over the host devices
+                        (`configure_host_devices`, before JAX starts its backend);
+- ``numpy-vectorised``: `jaxsim.numpy_reference.run_vectorised` (batch axis first);
+- ``numpy-loop``:       `jaxsim.numpy_reference.run_loop`, one scenario after the other
+                        in Python floats (float64 only),
+
+on the same scenarios (the test stand, noise on unless `noise=False`, the
+sine-velocity profile with the peak velocity spread over the batch, one PRNG key
+per scenario; numpy draws its own normals). JAX compile time is measured apart
+(`jit(...).lower(...).compile()`), then one warm-up call, then `repeat` timed calls:
+the reported rate is the best of them (the machine is shared; the median is kept
+too). numpy runs as many ticks as fit in about `seconds` (at most `ticks`).
+
+`float32_error` runs the same scenarios in float32 and float64 (noise off, so both
+see the same inputs) and compares the rms encoder error of each scenario.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from . import ARCSEC
+
+BATCHES = (1, 100, 1000, 10_000)
+DTYPES = ("float64", "float32")
+IMPLS = ("jax", "numpy-vectorised", "numpy-loop")
+PROFILE = "sine-velocity"
+TARGET_RATE = 3e7  # scenario-steps/s at batch 10 000, float64 (the issue)
+TARGET_SPEEDUP = 10.0  # JAX over the vectorised numpy step, same run
+MIN_PER_DEVICE = 256  # smaller batches run on one device (sharding costs more than it gives)
+# Host devices for the sharded batch; 512-bit vectors (AVX-512: exp/log ~1.5x faster); no YNNPACK for
+# the small (B, 3) x (3, 3) dots of the substep (its per-call cost: float32 dots ~4x slower than Eigen's).
+XLA_HOST_FLAGS = ("--xla_force_host_platform_device_count={n}", "--xla_cpu_prefer_vector_width=512",
+                  "--xla_cpu_experimental_ynn_fusion_type=")
+
+
+def host_device_flags(n: int = 2) -> str:
+    """XLA_FLAGS with the benchmark's host flags added (flags already set win)."""
+    current = os.environ.get("XLA_FLAGS", "")
+    missing = [f.format(n=n) for f in XLA_HOST_FLAGS if f.split("=")[0] not in current]
+    return " ".join([current, *missing]).strip()
+
+
+def configure_host_devices(n: int = 2) -> tuple[bool, str]:
+    """Ask XLA for `n` host (CPU) devices (and XLA_HOST_FLAGS' codegen), if JAX has not started yet.
+
+    XLA reads XLA_FLAGS once, when the backend starts; later changes are ignored. So
+    this must run before the first JAX computation of the process. (Importing
+    jaxsim.profiles starts it: jaxsim.trajectory has module-level jnp constants, so
+    the `derot bench` command re-executes itself with XLA_FLAGS set when needed.)
+    Flags the user already set in XLA_FLAGS win. Returns (applied, message)."""
+    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
+
+    current = os.environ.get("XLA_FLAGS", "")
+    if n <= 1:
+        return True, f"one device asked for: XLA_FLAGS left as it is ({current or 'unset'})"
+    wanted = host_device_flags(n)
+    if wanted == current:
+        return True, f"XLA_FLAGS={current}"
+    if xla_bridge.backends_are_initialized():
+        return False, (f"JAX already started its backend, XLA_FLAGS cannot change now; for {n} host devices "
+                       f"start Python with XLA_FLAGS='{wanted}'")
+    os.environ["XLA_FLAGS"] = wanted
+    return True, f"set XLA_FLAGS={wanted}"
+
+
+def bench_model(noise: bool = True):
+    """The benchmarked model: the test stand as shipped (noise on), no effects."""
+    from .config import load_config
+    from .model import make_model
+
+    return make_model(load_config("test_stand"), noise=noise)
+
+
+def scenario_profiles(batch: int) -> dict:
+    """Profile parameters (numpy, float64) of `batch` scenarios: peak velocity 20..100 % of the default."""
+    from .profiles import profile_params
+
+    base = {k: float(v) for k, v in profile_params(PROFILE).items()}
+    out = {k: np.full(batch, v) for k, v in base.items()}
+    out["velocity"] = base["velocity"] * np.linspace(0.2, 1.0, batch) if batch > 1 else np.full(1, base["velocity"])
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ JAX
+
+class JaxRunner:
+    """`simulate(record=False)` for a batch, vmapped, jitted and sharded over the host devices."""
+
+    def __init__(self, model, params, batch: int, n_ticks: int, dtype: str, seed: int = 0):
+        import jax
+        import jax.numpy as jnp
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        from .model import cast_params
+        from .simulate import simulate
+
+        self.batch, self.n_ticks, self.dtype = batch, n_ticks, dtype
+        jdt = jnp.dtype(dtype)
+        self.params = cast_params(params, jdt)
+        pp = {k: jnp.asarray(v, jdt) for k, v in scenario_profiles(batch).items()}
+        keys = jax.random.split(jax.random.PRNGKey(seed), batch)
+        devices = jax.devices()
+        n_dev = len(devices) if batch % len(devices) == 0 and batch // len(devices) >= MIN_PER_DEVICE else 1
+        self.devices = n_dev
+        if n_dev > 1:
+            sharding = NamedSharding(Mesh(np.array(devices[:n_dev]), ("batch",)), PartitionSpec("batch"))
+            pp = jax.device_put(pp, sharding)
+            keys = jax.device_put(keys, sharding)
+        self.args = (self.params, pp, keys)
+
+        def run(params, pp, keys):
+            return jax.vmap(lambda p, k: simulate(model, params, PROFILE, p, k, n_ticks, record=False))(pp, keys)
+
+        t0 = time.perf_counter()
+        self.compiled = jax.jit(run).lower(*self.args).compile()
+        self.compile_s = time.perf_counter() - t0
+
+    def __call__(self):
+        import jax
+
+        out = self.compiled(*self.args)
+        jax.block_until_ready(out)
+        return out
+
+
+def time_jax(model, params, batch: int, n_ticks: int, dtype: str, repeat: int) -> dict:
+    runner = JaxRunner(model, params, batch, n_ticks, dtype)
+    t0 = time.perf_counter()
+    out = runner()  # warm-up: first execution allocates
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = runner()
+        times.append(time.perf_counter() - t0)
+    finite = bool(np.all(np.asarray(out.finite)))
+    return _result("jax", dtype, batch, n_ticks, times, devices=runner.devices, compile_s=runner.compile_s,
+                   first_call_s=first, finite=finite)
+
+
+# ---------------------------------------------------------------------------------------------- numpy
+
+def _ticks_for(seconds: float, per_tick_s: float, max_ticks: int, min_ticks: int = 2) -> int:
+    return int(max(min_ticks, min(max_ticks, seconds / max(per_tick_s, 1e-9))))
+
+
+def time_numpy_vectorised(model, params, batch: int, max_ticks: int, dtype: str, repeat: int,
+                          seconds: float) -> dict:
+    from . import numpy_reference as nr
+
+    consts = nr.prepare(model, params, np.dtype(dtype))
+    pp = {k: v.astype(dtype) for k, v in scenario_profiles(batch).items()}
+    rng = np.random.default_rng(0)
+
+    def run(n):
+        t0 = time.perf_counter()
+        out = nr.run_vectorised(model, params, PROFILE, pp, n, batch=batch, rng=rng, dtype=dtype, consts=consts)
+        return time.perf_counter() - t0, out
+
+    probe, _ = run(3)
+    n = _ticks_for(seconds, probe / 3, max_ticks)
+    times = []
+    for _ in range(repeat):
+        dt, out = run(n)
+        times.append(dt)
+    return _result("numpy-vectorised", dtype, batch, n, times, finite=bool(np.all(out["finite"])))
+
+
+def time_numpy_loop(model, params, batch: int, max_ticks: int, repeat: int, seconds: float) -> dict:
+    from . import numpy_reference as nr
+
+    consts = nr.prepare(model, params, np.float64)
+    pp = scenario_profiles(batch)
+    scen = [{k: float(v[i]) for k, v in pp.items()} for i in range(batch)]
+    rng = np.random.default_rng(0)
+
+    def run(n, scenarios):
+        t0 = time.perf_counter()
+        outs = [nr.run_loop(model, params, PROFILE, p, n, rng=rng, consts=consts) for p in scenarios]
+        return time.perf_counter() - t0, outs
+
+    probe, _ = run(3, scen[:1])
+    n = _ticks_for(seconds, probe / 3 * batch, max_ticks, min_ticks=1)
+    times = []
+    for _ in range(repeat):
+        dt, outs = run(n, scen)
+        times.append(dt)
+    return _result("numpy-loop", "float64", batch, n, times, finite=all(o["finite"] for o in outs))
+
+
+def _result(impl, dtype, batch, n_ticks, times, **extra) -> dict:
+    steps = batch * n_ticks
+    return {"impl": impl, "dtype": dtype, "batch": batch,
+            "scenario_steps_per_s": steps / min(times),
+            "median_scenario_steps_per_s": steps / statistics.median(times),
+            "ticks": n_ticks, "repeats": len(times), "best_s": min(times), **extra}
+
+
+# ------------------------------------------------------------------------------------- float32 error
+
+def float32_error(batch: int, n_ticks: int) -> dict:
+    """rms encoder error per scenario in float32 and float64 (noise off), and their difference."""
+    model, params = bench_model(noise=False)
+    rms = {}
+    for dtype in ("float64", "float32"):
+        s = JaxRunner(model, params, batch, n_ticks, dtype)()
+        rms[dtype] = np.sqrt(np.asarray(s.sum_error2, np.float64) / np.asarray(s.n, np.float64))
+    diff = np.abs(rms["float32"] - rms["float64"])
+    i = int(np.argmax(diff))
+    return {"batch": batch, "ticks": n_ticks, "noise": False,
+            "max_abs_rms_difference_arcsec": float(diff[i] / ARCSEC),
+            "rms_float64_arcsec_at_max": float(rms["float64"][i] / ARCSEC),
+            "max_relative_rms_difference": float(np.max(diff / np.maximum(rms["float64"], 1e-300))),
+            "rms_float64_arcsec_range": [float(rms["float64"].min() / ARCSEC), float(rms["float64"].max() / ARCSEC)]}
+
+
+# ----------------------------------------------------------------------------------------------- all
+
+def machine_info() -> dict:
+    import jax
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "jax": jax.__version__, "numpy": np.__version__,
+            "jax_devices": len(jax.devices()), "jax_backend": jax.default_backend(),
+            "xla_flags": os.environ.get("XLA_FLAGS", ""), "load_average_start": list(load) if load else None}
+
+
+def run_bench(batches=BATCHES, ticks: int = 500, repeat: int = 3, dtypes=DTYPES, impls=IMPLS,
+              seconds: float = 1.0, noise: bool = True, error_batch: int = 1000, error_ticks: int = 2000,
+              log=None) -> dict:
+    """Time every (impl, dtype, batch); returns {"results": [...], "machine": ..., "float32_error": ..., ...}."""
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    machine = machine_info()
+    model, params = bench_model(noise=noise)
+    results = []
+    for dtype in dtypes:
+        for batch in batches:
+            for impl in impls:
+                if impl == "numpy-loop" and dtype != "float64":
+                    continue  # Python floats are float64
+                t0 = time.perf_counter()
+                if impl == "jax":
+                    r = time_jax(model, params, batch, ticks, dtype, repeat)
+                elif impl == "numpy-vectorised":
+                    r = time_numpy_vectorised(model, params, batch, ticks, dtype, repeat, seconds)
+                else:
+                    r = time_numpy_loop(model, params, batch, ticks, repeat, seconds)
+                results.append(r)
+                extra = f", compile {r['compile_s']:.2f} s, {r['devices']} device(s)" if impl == "jax" else ""
+                log(f"  {impl:17s} {dtype}  batch {batch:6d}: {r['scenario_steps_per_s']:.3g} steps/s "
+                    f"({r['ticks']} ticks{extra}; {time.perf_counter() - t0:.1f} s)")
+    err = None
+    if "float32" in dtypes and "float64" in dtypes and error_batch > 0:
+        log(f"  float32 vs float64: {error_batch} scenarios x {error_ticks} ticks, noise off")
+        err = float32_error(error_batch, error_ticks)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    machine["load_average_end"] = list(load) if load else None
+    report = {"results": results, "machine": machine, "float32_error": err,
+              "settings": {"profile": PROFILE, "config": "test_stand", "noise": noise, "ticks": ticks,
+                           "repeat": repeat, "numpy_seconds": seconds,
+                           "step": "one scenario advanced by one controller period (measure, controller, "
+                                   f"{model.substeps} plant substeps)"}}
+    report["targets"] = targets(results)
+    return report
+
+
+def _rate(results, impl, dtype, batch):
+    for r in results:
+        if (r["impl"], r["dtype"], r["batch"]) == (impl, dtype, batch):
+            return r["scenario_steps_per_s"]
+    return None
+
+
+def targets(results) -> dict:
+    jax64 = _rate(results, "jax", "float64", 10_000)
+    np64 = _rate(results, "numpy-vectorised", "float64", 10_000)
+    out = {"rate_target": TARGET_RATE, "speedup_target": TARGET_SPEEDUP,
+           "jax_float64_batch_10000": jax64, "speedup_vs_numpy_vectorised": jax64 / np64 if jax64 and np64 else None}
+    out["rate_met"] = None if jax64 is None else jax64 >= TARGET_RATE
+    out["speedup_met"] = None if out["speedup_vs_numpy_vectorised"] is None else \
+        out["speedup_vs_numpy_vectorised"] >= TARGET_SPEEDUP
+    return out
+
+
+def format_report(report: dict) -> str:
+    """The results as a table (rates side by side per dtype and batch), then the float32 error."""
+    res = report["results"]
+    m = report["machine"]
+    lines = [f"derot bench: {report['settings']['config']}, {report['settings']['profile']}, "
+             f"noise {'on' if report['settings']['noise'] else 'off'}; {report['settings']['step']}",
+             f"machine: {m['cpu']}, {m['cores']} cores, JAX {m['jax']} on {m['jax_devices']} host device(s), "
+             f"numpy {m['numpy']}; load average {_load(m.get('load_average_start'))} -> "
+             f"{_load(m.get('load_average_end'))} (shared machine: rates are noisy)",
+             "",
+             f"{'dtype':8s} {'batch':>6s}  {'jax':>10s} {'numpy-vec':>10s} {'numpy-loop':>10s}  "
+             f"{'jax/vec':>8s}  {'compile':>8s} {'dev':>3s}",
+             ]
+    dtypes = list(dict.fromkeys(r["dtype"] for r in res))
+    batches = list(dict.fromkeys(r["batch"] for r in res))
+    for dtype in dtypes:
+        for batch in batches:
+            j, v, lp = (_rate(res, i, dtype, batch) for i in IMPLS)
+            jr = next((r for r in res if (r["impl"], r["dtype"], r["batch"]) == ("jax", dtype, batch)), None)
+            if j is None and v is None and lp is None:
+                continue
+            ratio = f"{j / v:.1f}x" if j and v else "-"
+            compile_s = f"{jr['compile_s']:.2f} s" if jr else "-"
+            devices = str(jr["devices"]) if jr else "-"
+            lines.append(f"{dtype:8s} {batch:6d}  {_f(j):>10s} {_f(v):>10s} {_f(lp):>10s}  "
+                         f"{ratio:>8s}  {compile_s:>8s} {devices:>3s}")
+    lines.append("(scenario-steps per second, best of the repeats; compile: JAX jit compile time)")
+    t = report["targets"]
+    if t["jax_float64_batch_10000"] is not None:
+        lines.append(f"target: >= {TARGET_RATE:.0e} steps/s at batch 10000 float64: "
+                     f"{_f(t['jax_float64_batch_10000'])} -> {'met' if t['rate_met'] else 'MISSED'}")
+    if t["speedup_vs_numpy_vectorised"] is not None:
+        lines.append(f"target: >= {TARGET_SPEEDUP:.0f}x the vectorised numpy step (same run): "
+                     f"{t['speedup_vs_numpy_vectorised']:.1f}x -> {'met' if t['speedup_met'] else 'MISSED'}")
+    e = report.get("float32_error")
+    if e:
+        lines.append(f"float32 vs float64 ({e['batch']} scenarios x {e['ticks']} ticks, noise off): max |rms error "
+                     f"difference| = {e['max_abs_rms_difference_arcsec']:.3g} arcsec (rms there "
+                     f"{e['rms_float64_arcsec_at_max']:.3g} arcsec; max relative {e['max_relative_rms_difference']:.2g})")
+    return "\n".join(lines)
+
+
+def _f(x):
+    return "-" if x is None else f"{x:.3g}"
+
+
+def _load(load):
+    return "?" if not load else f"{load[0]:.1f}"

@@ -1,0 +1,142 @@
+"""Scenario-steps per second of the closed-loop simulation: JAX against plain numpy.
+
+One scenario-step is one scenario advanced by one controller period (sensors,
+controller and the plant substeps). The test stand runs the sine-velocity profile
+(noise on) at each batch size, in float64 and float32, three ways in the same run:
+`jax` (jaxsim.simulate, vmap + lax.scan, jit; the batch sharded over 2 host
+devices), `numpy-vectorised` and `numpy-loop` (jaxsim.numpy_reference, the same
+step in plain numpy: batch axis first, or one scenario at a time in Python
+floats). JAX compile time is measured apart and printed; the rates are
+steady-state, the best of --repeat timed runs. Then the same scenarios run in
+float32 and float64 (noise off) and the largest difference of the rms encoder
+error is printed in arcsec.
+
+Two host devices: XLA reads XLA_FLAGS once, when JAX starts its backend, and the
+CLI has started it by the time a command runs (importing the commands does). So
+`derot bench` re-executes itself once with
+XLA_FLAGS=--xla_force_host_platform_device_count=2 --xla_cpu_prefer_vector_width=512
+--xla_cpu_experimental_ynn_fusion_type= added to the environment (flags already in
+XLA_FLAGS win; the last two: AVX-512 code, and Eigen rather than YNNPACK for the
+small dots of the substep, see jaxsim/bench.py); run from Python after
+JAX has started (e.g. cli.main in a test) it does not re-execute, runs on the
+devices there are and says so. The machine may be shared: the load average is printed with the
+results.
+
+Examples:
+  derot bench
+  derot bench --batches 1,1000 --ticks 200 --repeat 2
+  derot bench --json > bench.json
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+NAME = "bench"
+HELP = "scenario-steps/s of the closed-loop simulation: JAX (float64, float32) vs plain numpy"
+
+
+def _batches(text: str) -> list[int]:
+    import argparse
+
+    try:
+        values = [int(x.replace("_", "")) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got '{text}'") from None
+    if not values or any(v < 1 for v in values):
+        raise argparse.ArgumentTypeError(f"batch sizes must be positive integers, got '{text}'")
+    return values
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'")
+    return value
+
+
+def add_arguments(p):
+    p.add_argument("--batches", type=_batches, default=[1, 100, 1000, 10_000], metavar="B1,B2,...",
+                   help="comma-separated batch sizes (scenarios run together); default 1,100,1000,10000")
+    p.add_argument("--ticks", type=_positive_int, default=500,
+                   help="controller ticks per timed JAX run (numpy runs at most this many, fewer if one run "
+                        "would take longer than --seconds); default 500")
+    p.add_argument("--repeat", type=_positive_int, default=3,
+                   help="timed runs per point after the warm-up; the best is reported; default 3")
+    p.add_argument("--seconds", type=float, default=1.0,
+                   help="target duration of one timed numpy run, s (sets its tick count); default 1")
+    p.add_argument("--dtypes", default="float64,float32", metavar="D1,D2",
+                   help="comma-separated float dtypes among float64, float32; default both")
+    p.add_argument("--impls", default="jax,numpy-vectorised,numpy-loop", metavar="I1,I2",
+                   help="comma-separated implementations among jax, numpy-vectorised, numpy-loop; default all")
+    p.add_argument("--no-noise", action="store_true",
+                   help="benchmark the model without sensor noise (default: noise on, as shipped)")
+    p.add_argument("--error-batch", type=int, default=1000,
+                   help="scenarios of the float32-vs-float64 error run (0: skip it); default 1000")
+    p.add_argument("--error-ticks", type=_positive_int, default=2000,
+                   help="ticks of the float32-vs-float64 error run; default 2000 (2 s)")
+    p.add_argument("--devices", type=_positive_int, default=2,
+                   help="host devices to shard the JAX batch over (XLA_FLAGS, see above; 1: leave XLA_FLAGS "
+                        "alone); default 2")
+    p.add_argument("--json", action="store_true",
+                   help='print {"results": [{"impl", "dtype", "batch", "scenario_steps_per_s", ...}], '
+                        '"machine": {...}, "float32_error": {...}, "targets": {...}} instead of the table')
+
+
+def _choices(text: str, allowed, what: str) -> list[str]:
+    from jaxsim.cli import UserError
+
+    values = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [v for v in values if v not in allowed]
+    if bad or not values:
+        raise UserError(f"--{what}: unknown {', '.join(bad) or '(none)'} (choose among {', '.join(allowed)})")
+    return values
+
+
+_REEXEC = "DEROT_BENCH_REEXEC"
+
+
+def _started_as_derot_bench() -> bool:
+    """This process is `derot bench ...` (or python -m jaxsim.cli bench): safe to re-execute."""
+    return os.path.basename(sys.argv[0]) in ("derot", "cli.py") and "bench" in sys.argv[1:]
+
+
+def run(args) -> int:
+    # First, before anything starts the JAX backend: 2 host devices for the sharded batch.
+    from jaxsim.bench import DTYPES, IMPLS, configure_host_devices, host_device_flags
+    from jaxsim.cli import UserError
+
+    dtypes = _choices(args.dtypes, DTYPES, "dtypes")
+    impls = _choices(args.impls, IMPLS, "impls")
+    if args.seconds <= 0:
+        raise UserError("--seconds must be > 0")
+    if args.error_batch < 0:
+        raise UserError("--error-batch must be >= 0")
+    applied, message = configure_host_devices(args.devices)
+    if not applied and _started_as_derot_bench() and not os.environ.get(_REEXEC):
+        # The backend started while the CLI imported its commands: start again with the flags.
+        env = dict(os.environ, XLA_FLAGS=host_device_flags(args.devices), **{_REEXEC: "1"})
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.execve(sys.executable, [sys.executable, "-m", "jaxsim.cli", *sys.argv[1:]], env)
+    if not applied:
+        print(f"derot bench: warning: {message}", file=sys.stderr)
+    from jaxsim.bench import format_report, run_bench
+
+    print(f"derot bench: {message}", file=sys.stderr)
+    report = run_bench(batches=args.batches, ticks=args.ticks, repeat=args.repeat, dtypes=dtypes, impls=impls,
+                       seconds=args.seconds, noise=not args.no_noise, error_batch=args.error_batch,
+                       error_ticks=args.error_ticks)
+    if args.json:
+        json.dump(report, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+    else:
+        print(format_report(report))
+    return 0

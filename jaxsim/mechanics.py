@@ -50,6 +50,18 @@ class Mechanics(NamedTuple):
     stiffness_mesh: jnp.ndarray  # () k_HD (0 without transmission)
 
 
+def matvec(A, x):
+    """A @ x for the small (n <= 4) matrices of the drive train, written elementwise:
+    XLA fuses it with its neighbours, where a dot would be a separate kernel per
+    product (derot bench: the 16 products per tick were a fifth of its time)."""
+    return jnp.sum(A * x[..., None, :], axis=-1)
+
+
+def dot(a, x):
+    """a . x over the last axis, elementwise (see matvec)."""
+    return jnp.sum(a * x, axis=-1)
+
+
 def build_mechanics(structure: Structure, p: dict) -> Mechanics:
     """Matrices of the drive train from the parameter tree (differentiable in p)."""
     n = structure.n_dof

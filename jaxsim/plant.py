@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from .effects import REGISTRY, EffectContext
 from .friction import BristleStep, _phi
-from .mechanics import Mechanics, build_mechanics
+from .mechanics import Mechanics, build_mechanics, dot, matvec
 
 
 class PlantState(NamedTuple):
@@ -60,7 +60,7 @@ def make_integrator(model, params: dict) -> Integrator:
     A0inv = jnp.linalg.inv(A0)
     A0inv_b = A0inv @ mech.b
     return Integrator(mech=mech, h=h, A0inv=A0inv, A1=mech.M - 0.5 * h * mech.D - 0.25 * h * h * mech.K,
-                      A0inv_b=A0inv_b, s=mech.b @ A0inv_b, Dr=mech.D @ mech.r, Mr=mech.M @ mech.r)
+                      A0inv_b=A0inv_b, s=dot(mech.b, A0inv_b), Dr=mech.D @ mech.r, Mr=mech.M @ mech.r)
 
 
 def initial_state(model, params: dict) -> PlantState:
@@ -80,14 +80,14 @@ def initial_state(model, params: dict) -> PlantState:
 
 def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, t, tau_mean, h) -> EffectContext:
     mech = integ.mech
-    v = ref.omega + mech.b @ state.dp
-    twist = mech.mesh @ (state.dq + 0.5 * h * state.dp)  # mid-step estimate
+    v = ref.omega + dot(mech.b, state.dp)
+    twist = dot(mech.mesh, state.dq + 0.5 * h * state.dp)  # mid-step estimate
     return EffectContext(
         t=t,
-        theta=ref.theta + mech.b @ state.dq,
+        theta=ref.theta + dot(mech.b, state.dq),
         v=v,
-        theta_gear=ref.theta + mech.gear @ state.dq,
-        theta_motor=mech.ratio * ref.theta + mech.motor @ state.dq,
+        theta_gear=ref.theta + dot(mech.gear, state.dq),
+        theta_motor=mech.ratio * ref.theta + dot(mech.motor, state.dq),
         mesh_twist=twist,
         tau_motor=tau_mean,
     )
@@ -120,18 +120,18 @@ def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau
     levels = friction_levels(model, params, ctx)
 
     omega_mean = 0.5 * (ref0.omega + ref1.omega)
-    b_dp = mech.b @ state.dp
-    base = (integ.A1 @ state.dp
-            + h * (force - integ.Dr * omega_mean - mech.K @ state.dq)
+    b_dp = dot(mech.b, state.dp)
+    base = (matvec(integ.A1, state.dp)
+            + h * (force - integ.Dr * omega_mean - matvec(mech.K, state.dq))
             - integ.Mr * (ref1.omega - ref0.omega))
 
     def solve(bristle):
         # Trapezoidal step with the friction's velocity term implicit: (A0 + beta b b^T) dp' = rhs.
         beta = 0.5 * h * bristle.Deff
         rhs = base - h * mech.b * (bristle.T0 + bristle.Deff * omega_mean) - beta * mech.b * b_dp
-        y = integ.A0inv @ rhs
-        dp_next = y - integ.A0inv_b * (beta * (mech.b @ y) / (1.0 + beta * integ.s))
-        return dp_next, omega_mean + 0.5 * (b_dp + mech.b @ dp_next)
+        y = matvec(integ.A0inv, rhs)
+        dp_next = y - integ.A0inv_b * (beta * (dot(mech.b, y)) / (1.0 + beta * integ.s))
+        return dp_next, omega_mean + 0.5 * (b_dp + dot(mech.b, dp_next))
 
     # Predictor: bristle relaxation rate and micro-damping at v_n; corrector: at the
     # predicted mean velocity v*. Both solves are implicit (stable for any rate); the
@@ -168,7 +168,7 @@ def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Refe
     mech = integ.mech
     sensors = params["sensors"]
     ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
-    reading = mech.b @ state.dq  # band encoder minus theta_ref
+    reading = dot(mech.b, state.dq)  # band encoder minus theta_ref
     for name in model.effects:
         e = REGISTRY[name].encoder_error(params["effects"][name], ctx)
         if e is not None:
@@ -182,5 +182,5 @@ def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Refe
     counts = sensors["motor_encoder_counts"]
     step_m = jnp.where(counts > 0, 2 * jnp.pi / jnp.where(counts > 0, counts, 1.0), 0.0)
     motor_abs_ref = mech.ratio * ref.theta
-    motor = _quantise(jnp.mod(motor_abs_ref, jnp.where(step_m > 0, step_m, 1.0)), mech.motor @ state.dq, step_m)
+    motor = _quantise(jnp.mod(motor_abs_ref, jnp.where(step_m > 0, step_m, 1.0)), dot(mech.motor, state.dq), step_m)
     return Measurement(position_error=-reading, motor_offset=motor, torque=torque)

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from .controller import ControllerState, controller_step, initial_controller_state
+from .mechanics import dot
 from .plant import PlantState, Reference, initial_state, make_integrator, measure, plant_substep
 from .profiles import PROFILES, evaluate
 
@@ -110,14 +111,14 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
             s, friction = plant_substep(model, params, integ, s, tau_cmd, t0, r0, r1)
             r0 = r1
         encoder_error = meas.position_error
-        bearing_error = -(mech.b @ state.dq)
-        instrument_error = -(mech.gear @ state.dq)
+        bearing_error = -(dot(mech.b, state.dq))
+        instrument_error = -(dot(mech.gear, state.dq))
         if record:
             omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
                            + (meas.motor_offset - cstate.motor_offset) / T)
             out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
                         meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
-                        ref.omega + mech.b @ state.dp, mech.ratio)
+                        ref.omega + dot(mech.b, state.dp), mech.ratio)
         else:
             out = None
         acc_next = Summary(

@@ -65,6 +65,7 @@ def test_constant_profile_unwrapped_angle(tmp_path):
     (["--config", "no_such_config"], "no_such_config"),
     (["--profile", "constant", "--amplitude", "1"], "--amplitude"),
     (["--rate", "300"], "rate"),
+    (["--profile", "field", "--dec", "-24.6", "--ha", "0"], "zenith limit"),
 ])
 def test_bad_input_is_refused_and_nothing_written(tmp_path, capsys, argv, needle):
     out = tmp_path / "run.csv"

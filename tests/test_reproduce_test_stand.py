@@ -33,5 +33,8 @@ def test_reproduce_command_writes_figure_and_markdown(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "friction x4" in out and "arcsec" in out
     text = md.read_text()
+    result = module("friction-x4").run(tmp_path / "again", quick=True)
+    levels = [row for row in result.rows if row.tolerance.startswith("<=")]
+    assert len(levels) == 8 and all(row.passed for row in levels)  # the seed: "keeping the position error"
     assert "![friction-x4](figs/friction_x4.png)" in text
     assert (tmp_path / "figs" / "friction_x4.png").exists()

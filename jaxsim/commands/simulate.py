@@ -47,6 +47,8 @@ def add_arguments(p):
     p.add_argument("--f1", type=float, metavar="HZ", help="chirp end frequency (default 50 Hz)")
     p.add_argument("--dec", type=float, metavar="DEG", help="field: target declination in degrees (default -17.2)")
     p.add_argument("--ha", type=float, metavar="HOURS", help="field: hour angle at the start in hours (default -0.38)")
+    p.add_argument("--zenith-limit", type=float, default=1.5, metavar="DEG",
+                   help="field: refuse a track closer to the zenith than this, in degrees (default 1.5)")
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated time in s (default 60)")
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="rate of the written samples in Hz; must divide the controller rate (default: the controller rate)")
@@ -115,6 +117,17 @@ def run(args) -> int:
             raise UserError(f"--rate {args.rate} Hz must divide the controller rate {controller_rate:g} Hz")
         decimate = int(round(ratio))
     n_ticks = int(round(args.duration / model.dt))
+    if args.profile == "field":
+        from jaxsim.trajectory import OMEGA_EARTH, zenith_distance
+
+        t = np.linspace(0.0, args.duration, max(2, int(args.duration) + 1))
+        zd = np.rad2deg(np.asarray(zenith_distance(profile_p["dec"], profile_p["ha"] + OMEGA_EARTH * t)))
+        if zd.min() < args.zenith_limit:
+            i = int(np.argmax(zd < args.zenith_limit))
+            raise UserError(f"the track enters the zenith limit: zenith distance {zd[i]:.3f} deg < "
+                            f"{args.zenith_limit} deg at t = {t[i]:.1f} s (minimum {zd.min():.3f} deg); nothing written")
+        if zd.max() >= 90:
+            raise UserError("the target is below the horizon during the run; nothing written")
 
     key = jax.random.PRNGKey(args.seed)
     carry = initial_carry(model, params, args.profile, profile_p)

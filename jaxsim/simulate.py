@@ -53,6 +53,22 @@ class Summary(NamedTuple):
     max_abs_instrument_error: jnp.ndarray  # rad
     max_abs_torque: jnp.ndarray  # N m (command)
     finite: jnp.ndarray  # bool
+    # The true instrument error (theta_ref - instrument angle, support twist included) and the drive's
+    # peaks, for campaigns (jaxsim.campaign): moments and extremes like the encoder error's above.
+    sum_instrument_error: jnp.ndarray  # rad
+    sum_instrument_error2: jnp.ndarray  # rad^2
+    max_instrument_error: jnp.ndarray  # rad
+    min_instrument_error: jnp.ndarray  # rad
+    max_abs_velocity: jnp.ndarray  # rad/s, true bearing relative velocity
+    n_saturated: jnp.ndarray  # ticks with the torque command at the motor's limit (torque_max)
+
+
+def initial_summary(dtype) -> Summary:
+    """Statistics over no ticks yet (campaigns restart them after a pre-roll)."""
+    zero = jnp.zeros((), dtype)
+    low, high = jnp.full((), -jnp.inf, dtype), jnp.full((), jnp.inf, dtype)
+    count = jnp.zeros((), jnp.int32)
+    return Summary(count, zero, zero, low, high, zero, zero, jnp.ones((), bool), zero, zero, low, high, zero, count)
 
 
 NOISE_CHUNK = 16  # ticks whose sensor noise is drawn at once (run_ticks)
@@ -77,10 +93,7 @@ def initial_carry(model, params: dict, profile: str, profile_p: dict) -> Carry:
     """At rest on the reference at t = 0."""
     dtype = jnp.result_type(params["load"]["inertia"])
     ref0 = evaluate(PROFILES[profile][0], profile_p, jnp.zeros((), dtype))
-    zero = jnp.zeros((), dtype)
-    summary = Summary(jnp.zeros((), jnp.int32), zero, zero, jnp.full((), -jnp.inf, dtype), jnp.full((), jnp.inf, dtype),
-                      zero, zero, jnp.ones((), bool))
-    return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, summary)
+    return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, initial_summary(dtype))
 
 
 @partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
@@ -130,6 +143,12 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
             max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
             max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
             finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
+            sum_instrument_error=acc.sum_instrument_error + instrument_error,
+            sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
+            max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
+            min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
+            max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + mech.b @ state.dp)),
+            n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
         )
         return Carry(s, cstate_next, r0, acc_next), out
 

@@ -1,0 +1,20 @@
+"""Monte-Carlo campaigns over the sky and the friction (issue 4).
+
+    from jaxsim.campaign import load_spec, run_campaign
+    result = run_campaign(load_spec(), "out/sky-sweep")      # the default sky sweep
+    result.summary["pass_fraction"], result.dataset["rms"]
+
+- `spec`: campaign files (TOML), checked, every error naming its key;
+- `sampling`: the design (grid, scrambled Sobol) from the seed;
+- `scenarios`: design rows -> model, batched parameters, analytic zenith/altitude checks;
+- `runner`: `run_chunk(spec, chunk_index)` (pure, importable by workers) and `run_campaign`;
+- `results`: chunk files, resume, results.nc and summary.json.
+
+docs/campaigns.md describes the file, the physics choices and the outputs.
+"""
+
+from .runner import CampaignResult, resolve_chunk_size, run_campaign, run_chunk
+from .spec import VARIABLES, CampaignError, CampaignSpec, load_spec, with_overrides
+
+__all__ = ["VARIABLES", "CampaignError", "CampaignResult", "CampaignSpec", "load_spec", "resolve_chunk_size",
+           "run_campaign", "run_chunk", "with_overrides"]

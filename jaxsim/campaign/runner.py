@@ -1,0 +1,396 @@
+"""Run a campaign: chunks of scenarios, each a pure function of (spec, chunk index).
+
+    from jaxsim.campaign import load_spec, run_campaign
+    result = run_campaign(load_spec("campaigns/sky_sweep.toml"), "out/sky-sweep")
+
+Units of work:
+
+- a *block* is `spec.lanes` scenarios simulated together: `jax.vmap` over the lanes, `jax.jit`
+  once per shape (the same block shape for the whole campaign; a short last block is padded
+  with a stand-in scenario whose results are dropped). The lanes of a block are fixed by
+  scenario number (block b holds scenarios b*lanes ... b*lanes + lanes - 1), so every scenario
+  runs through the same compiled program beside the same neighbours whatever the chunk
+  size: results are identical bit for bit for any chunk size, resumed or not.
+- a *chunk* is `chunk_size` scenarios (a multiple of lanes): the unit of checkpointing
+  (one file `DIR/chunks/chunk_NNNNN.nc`, written atomically) and of distribution.
+  `run_chunk(spec, chunk_index)` is importable and pure, so a Dask worker can run it.
+
+Each scenario tracks its preset field-rotation track from rest for `pre_roll` s (the start
+transient), then its statistics restart and run over the `exposure` (jaxsim.simulate.Summary;
+no trace is kept, so memory does not grow with the exposure). Metrics: docs/campaigns.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from functools import partial
+
+import numpy as np
+
+from .. import ARCSEC
+from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenario_inputs
+from .spec import CampaignError, CampaignSpec
+
+TRACK_BLOCK = 1000  # ticks of the preset-track error evaluated at once
+SEGMENT_LONGEST = 10_000  # ticks per jitted call at most (progress granularity)
+SEGMENT_SHORTEST = 500
+MIN_CHUNKS = 8  # auto chunk size: at least this many chunks (checkpoint granularity) ...
+MAX_CHUNK = 4096  # ... and at most this many scenarios per chunk
+BYTES_PER_SCENARIO = 64 * 1024  # per scenario of a chunk: ~30x the ~2 kB of XLA buffers a lane needs (measured,
+# docs/campaigns.md) plus the chunk's result arrays
+MEMORY_FRACTION = 0.25  # of the available memory a chunk may use
+DEFAULT_AVAILABLE = 2 * 1024**3  # assumed when the available memory cannot be read
+
+METRICS = {  # name -> (unit, meaning); every one a variable of the results
+    "rms": ("arcsec", "rms of the encoder error theta_ref - band encoder over the exposure (the requirement's)"),
+    "ptv": ("arcsec", "peak-to-valley of the encoder error over the exposure"),
+    "max_abs": ("arcsec", "max |encoder error| over the exposure"),
+    "mean": ("arcsec", "mean encoder error over the exposure"),
+    "instrument_rms": ("arcsec", "rms of the true instrument error theta_ref - instrument angle (support twist "
+                                 "included, unseen by the encoder)"),
+    "instrument_std": ("arcsec", "standard deviation of the instrument error over the exposure (its rms about "
+                                 "the exposure mean: what moves the image)"),
+    "instrument_ptv": ("arcsec", "peak-to-valley of the instrument error"),
+    "instrument_max_abs": ("arcsec", "max |instrument error|"),
+    "instrument_mean": ("arcsec", "mean instrument error"),
+    "track_rms": ("arcsec", "rms of the preset-track error: preset track minus true field rotation, both from the "
+                            "exposure start (pointing error, start delay; jaxsim.trajectory.commanded_minus_true_field)"),
+    "track_ptv": ("arcsec", "peak-to-valley of the preset-track error"),
+    "track_max_abs": ("arcsec", "max |preset-track error|"),
+    "sky_rms_bound": ("arcsec", "instrument_rms + track_rms: bound of the rms of the image rotation against the sky"),
+    "sky_ptv_bound": ("arcsec", "instrument_ptv + track_ptv: bound of its peak-to-valley"),
+    "peak_velocity": ("deg/s", "max |true bearing velocity| over the exposure"),
+    "peak_torque": ("N m", "max |motor torque command| over the exposure"),
+    "saturated_fraction": ("1", "fraction of the exposure's ticks with the torque command at torque_max"),
+    "min_zenith_distance": ("deg", "smallest zenith distance of the preset track (pre-roll + exposure)"),
+    "max_zenith_distance": ("deg", "largest zenith distance of the preset track"),
+}
+STATES = {
+    "simulated": "the scenario was simulated (not skipped by the zenith or altitude limit)",
+    "finite": "the simulation stayed finite",
+    "passed": f"simulated, finite, unflagged and rms <= {REQUIREMENT_RMS_ARCSEC} arcsec, "
+              f"ptv <= {REQUIREMENT_PTV_ARCSEC} arcsec",
+}
+
+
+# ------------------------------------------------------------------------------------- chunk sizes
+
+def available_memory() -> int | None:
+    """Available physical memory in bytes (psutil, else os.sysconf), None if unknown."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except (ImportError, OSError, AttributeError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def auto_chunk_size(lanes: int, n: int, devices: int = 1, available: int | None = None) -> int:
+    """Scenarios per chunk: what MEMORY_FRACTION of the available memory holds, at most MAX_CHUNK and
+    ~n / MIN_CHUNKS (so an interruption loses little), rounded down to a multiple of lanes x devices
+    (one block per device: every device busy) but at least one such round, and at most what n needs."""
+    available = available_memory() if available is None else available
+    by_memory = int((available or DEFAULT_AVAILABLE) * MEMORY_FRACTION) // BYTES_PER_SCENARIO
+    size = min(by_memory, MAX_CHUNK, max(1, -(-n // MIN_CHUNKS)))
+    unit = lanes * max(1, devices)
+    if by_memory < unit:  # not even one block per device fits: fewer blocks at a time
+        unit = lanes
+    size = max(unit, size // unit * unit)
+    return min(size, -(-n // lanes) * lanes)
+
+
+def resolve_chunk_size(spec: CampaignSpec) -> CampaignSpec:
+    """The spec with a concrete chunk_size (auto when 0: from the memory and the local devices)."""
+    if spec.chunk_size > 0:
+        return spec
+    import jax
+
+    return dataclasses.replace(spec, chunk_size=auto_chunk_size(spec.lanes, spec.n, len(jax.local_devices())))
+
+
+def n_chunks(spec: CampaignSpec) -> int:
+    return -(-spec.n // spec.chunk_size)
+
+
+def segments(n_pre: int, n_exp: int) -> list[tuple[int, int, bool]]:
+    """(first tick, ticks, restart statistics before) of the jitted calls: pre-roll then exposure.
+
+    One segment length divides both phases when it can (one compilation), at most SEGMENT_LONGEST."""
+    g = math.gcd(n_pre, n_exp)
+    seg = next((d for d in range(min(g, SEGMENT_LONGEST), SEGMENT_SHORTEST - 1, -1) if g % d == 0),
+               min(SEGMENT_LONGEST, n_exp))
+    out = []
+    for first, length, restart in ((0, n_pre, False), (n_pre, n_exp, True)):
+        done = 0
+        while done < length:
+            k = min(seg, length - done)
+            out.append((first + done, k, restart and done == 0))
+            done += k
+    return out
+
+
+# ---------------------------------------------------------------------------------------- jitted
+
+def _merge(const: dict, varying: dict) -> dict:
+    out = dict(const)
+    for k, v in varying.items():
+        out[k] = _merge(const[k], v) if isinstance(v, dict) else v
+    return out
+
+
+def _jitted():
+    """The compiled pieces (built on first use, so importing this module does not start JAX)."""
+    global _JIT
+    if _JIT is not None:
+        return _JIT
+    import jax
+    import jax.numpy as jnp
+
+    from ..simulate import initial_carry, initial_summary, run_ticks
+    from ..trajectory import commanded_minus_true_field
+
+    @partial(jax.jit, static_argnames=("model",))
+    def start(model, const, varying, pp_const, pp_var):
+        def one(v, ppv):
+            return initial_carry(model, _merge(const, v), PROFILE, {**pp_const, **ppv})
+        return jax.vmap(one)(varying, pp_var)
+
+    @partial(jax.jit, static_argnames=("model", "n_ticks"))
+    def advance(model, const, varying, pp_const, pp_var, keys, carry, first_tick, n_ticks):
+        def one(v, ppv, key, c):
+            return run_ticks(model, _merge(const, v), PROFILE, {**pp_const, **ppv}, key, c, first_tick, n_ticks,
+                             False)[0]
+        return jax.vmap(one)(varying, pp_var, keys, carry)
+
+    @jax.jit
+    def restart(carry):
+        fresh = initial_summary(carry.summary.sum_error.dtype)
+        summary = jax.tree_util.tree_map(lambda x, like: jnp.broadcast_to(x, like.shape), fresh, carry.summary)
+        return carry._replace(summary=summary)
+
+    @partial(jax.jit, static_argnames=("n_samples",))
+    def track(dec, ha, pointing, delay, step, n_samples):
+        # The preset-track error at every tick of the exposure, TRACK_BLOCK ticks at a time (memory).
+        def body(i, acc):
+            j = i * TRACK_BLOCK + jnp.arange(TRACK_BLOCK)
+            valid = j < n_samples
+            tau = j.astype(dec.dtype) * step
+            e = jax.vmap(lambda d, h, p, s: commanded_minus_true_field(d, h, tau, p, s))(dec, ha, pointing, delay)
+            return (acc[0] + jnp.sum(jnp.where(valid, e * e, 0.0), axis=1),
+                    jnp.maximum(acc[1], jnp.max(jnp.where(valid, e, -jnp.inf), axis=1)),
+                    jnp.minimum(acc[2], jnp.min(jnp.where(valid, e, jnp.inf), axis=1)))
+
+        init = (jnp.zeros_like(dec), jnp.full_like(dec, -jnp.inf), jnp.full_like(dec, jnp.inf))
+        s2, hi, lo = jax.lax.fori_loop(0, -(-n_samples // TRACK_BLOCK), body, init)
+        return jnp.sqrt(s2 / n_samples), hi - lo, jnp.maximum(jnp.abs(hi), jnp.abs(lo))
+
+    _JIT = {"start": start, "advance": advance, "restart": restart, "track": track}
+    return _JIT
+
+
+_JIT = None
+
+
+# ----------------------------------------------------------------------------------------- chunks
+
+def chunk_ids(spec: CampaignSpec, chunk_index: int) -> np.ndarray:
+    if spec.chunk_size <= 0:
+        raise ValueError("chunk_size must be resolved first (resolve_chunk_size)")
+    if not 0 <= chunk_index < n_chunks(spec):
+        raise IndexError(f"chunk {chunk_index} out of range (the campaign has {n_chunks(spec)} chunks)")
+    return np.arange(chunk_index * spec.chunk_size, min(spec.n, (chunk_index + 1) * spec.chunk_size))
+
+
+def run_chunk(spec: CampaignSpec, chunk_index: int, progress=None, devices=None) -> dict[str, np.ndarray]:
+    """Simulate chunk `chunk_index` of the campaign: {name: (m,) array} for its m scenarios.
+
+    Pure: the same spec and index give the same arrays, bit for bit, in any process and on any
+    number of devices. The chunk's blocks run round-robin on `devices` (default: all local JAX
+    devices), one block per device at a time. `progress`, if given, is called with the number
+    of scenarios (fractional) done since its last call."""
+    import jax
+
+    plan = make_plan(spec)
+    ids = chunk_ids(spec, chunk_index)
+    m = len(ids)
+    out = {name: np.full(m, np.nan) for name in METRICS}
+    out["simulated"] = plan.simulate[ids].copy()
+    out["finite"] = np.ones(m, bool)
+    saturated = np.zeros(m, bool)
+    devices = list(devices or jax.local_devices())
+    blocks = [_Block(plan, b0, int(ids[0]), int(ids[-1])) for b0 in range(int(ids[0]), int(ids[-1]) + 1, spec.lanes)]
+    if progress:
+        skipped = sum(float((b.real & ~b.sim).sum()) for b in blocks)
+        if skipped:
+            progress(skipped)
+    busy = [b for b in blocks if b.sim.any()]
+    for r in range(0, len(busy), len(devices)):
+        group = busy[r:r + len(devices)]
+        _run_round(plan, list(zip(group, devices[:len(group)], strict=True)), progress)
+    torque_max = float(plan.params["motor"]["torque_max"])
+    for b in busy:
+        keep = b.sim[b.real]
+        for name, value in _summary_metrics(b.summary, torque_max).items():
+            if name in ("finite", "saturated"):
+                target = out["finite"] if name == "finite" else saturated
+                target[b.rows] = np.where(keep, value, target[b.rows])
+            else:
+                out[name][b.rows] = np.where(keep, value, np.nan)
+    fns = _jitted()
+    for b in blocks:
+        design = {k: v[b.lane_ids.clip(max=plan.n - 1)] for k, v in plan.design.items()}
+        rms, ptv, mx = _track_error(fns, design, plan.model.dt, plan.n_exp)
+        out["track_rms"][b.rows], out["track_ptv"][b.rows], out["track_max_abs"][b.rows] = \
+            rms[b.real], ptv[b.real], mx[b.real]
+    out["sky_rms_bound"] = out["instrument_rms"] + out["track_rms"]
+    out["sky_ptv_bound"] = out["instrument_ptv"] + out["track_ptv"]
+    out["min_zenith_distance"] = plan.min_zenith_distance[ids].copy()
+    out["max_zenith_distance"] = plan.max_zenith_distance[ids].copy()
+    flags = plan.flags[ids].copy()
+    flags[saturated] |= FLAG_BITS["motor_saturated"]
+    flags[out["simulated"] & ~out["finite"]] |= FLAG_BITS["non_finite"]
+    out["flags"] = flags
+    out["passed"] = (out["simulated"] & out["finite"] & (flags == 0)
+                     & (out["rms"] <= REQUIREMENT_RMS_ARCSEC) & (out["ptv"] <= REQUIREMENT_PTV_ARCSEC))
+    out["flag_reason"] = np.array([flag_reason(spec, plan.params, out, i) for i in range(m)], dtype=object)
+    out["scenario"] = ids
+    return out
+
+
+class _Block:
+    """`lanes` consecutive scenarios from b0 (those past the chunk's end, and the unsimulated ones,
+    replaced by the stand-in)."""
+
+    def __init__(self, plan, b0: int, first: int, last: int):
+        self.lane_ids = np.arange(b0, b0 + plan.spec.lanes)
+        self.real = self.lane_ids <= last
+        self.rows = slice(b0 - first, b0 - first + int(self.real.sum()))
+        self.sim = self.real.copy()
+        self.sim[self.real] = plan.simulate[self.lane_ids[self.real]]
+        self.summary = None
+
+
+def _run_round(plan, pairs, progress) -> None:
+    """Blocks on their devices, concurrently (JAX dispatches asynchronously): segment by segment."""
+    import jax
+
+    fns = _jitted()
+    model = plan.model
+    total_ticks = plan.n_pre + plan.n_exp
+    state = []
+    for block, device in pairs:
+        varying, pp_var, keys = scenario_inputs(plan, block.lane_ids, substitute=~block.sim)
+        args = jax.device_put((plan.params, varying, profile_constants(plan.spec), pp_var, keys), device)
+        state.append([block, args, fns["start"](model, *args[:4])])
+    for first, n_ticks, restart in segments(plan.n_pre, plan.n_exp):
+        for st in state:
+            carry = fns["restart"](st[2]) if restart else st[2]
+            st[2] = fns["advance"](model, *st[1], carry, np.int32(first), n_ticks)
+        if progress:
+            jax.block_until_ready([st[2] for st in state])
+            progress(sum(float(st[0].sim.sum()) for st in state) * n_ticks / total_ticks)
+    for block, _, carry in state:
+        block.summary = jax.tree_util.tree_map(lambda x, r=block.real: np.asarray(x)[r], carry.summary)
+
+
+def _summary_metrics(s, torque_max: float) -> dict[str, np.ndarray]:
+    n = np.maximum(np.asarray(s.n, np.float64), 1.0)
+    with np.errstate(invalid="ignore", over="ignore"):
+        mean_i = s.sum_instrument_error / n
+        var_i = np.maximum(s.sum_instrument_error2 / n - mean_i**2, 0.0)
+        return {
+            "rms": np.sqrt(s.sum_error2 / n) / ARCSEC,
+            "ptv": (s.max_error - s.min_error) / ARCSEC,
+            "max_abs": np.maximum(np.abs(s.max_error), np.abs(s.min_error)) / ARCSEC,
+            "mean": s.sum_error / n / ARCSEC,
+            "instrument_rms": np.sqrt(s.sum_instrument_error2 / n) / ARCSEC,
+            "instrument_std": np.sqrt(var_i) / ARCSEC,
+            "instrument_ptv": (s.max_instrument_error - s.min_instrument_error) / ARCSEC,
+            "instrument_max_abs": np.maximum(np.abs(s.max_instrument_error), np.abs(s.min_instrument_error)) / ARCSEC,
+            "instrument_mean": mean_i / ARCSEC,
+            "peak_velocity": np.rad2deg(s.max_abs_velocity),
+            "peak_torque": np.asarray(s.max_abs_torque, np.float64),
+            "saturated_fraction": s.n_saturated / n,
+            "finite": np.asarray(s.finite, bool),
+            "saturated": np.asarray(s.n_saturated) > 0,
+        }
+
+
+def _track_error(fns, design, dt, n_exp):
+    """rms, ptv, max |.| (arcsec) of the preset-track error at the exposure's ticks (as the encoder error)."""
+    dec = np.deg2rad(design["dec"])
+    ha = design["ha"] * (math.pi / 12)
+    rms, ptv, mx = fns["track"](dec, ha, design["pointing_error"] * ARCSEC, design["start_delay"], dt, n_exp)
+    return (np.asarray(rms) / ARCSEC, np.asarray(ptv) / ARCSEC, np.asarray(mx) / ARCSEC)
+
+
+def flag_reason(spec: CampaignSpec, params: dict, out: dict, i: int) -> str:
+    flags = int(out["flags"][i])
+    reasons = []
+    skipped = "" if out["simulated"][i] else "; not simulated"
+    if flags & FLAG_BITS["zenith_limit"]:
+        reasons.append(f"zenith_limit: the track comes within {out['min_zenith_distance'][i]:.3f} deg of the zenith "
+                       f"(limit {spec.zenith_limit:g} deg){skipped}")
+    if flags & FLAG_BITS["altitude_limit"]:
+        reasons.append(f"altitude_limit: the track reaches zenith distance {out['max_zenith_distance'][i]:.2f} deg "
+                       f"(limit {spec.max_zenith_distance:g} deg){skipped}")
+    if flags & FLAG_BITS["motor_saturated"]:
+        reasons.append(f"motor_saturated: torque command at the limit {float(params['motor']['torque_max']):g} N m "
+                       f"in {100 * out['saturated_fraction'][i]:.3g} % of the exposure")
+    if flags & FLAG_BITS["non_finite"]:
+        reasons.append("non_finite: the simulation went non-finite")
+    return "; ".join(reasons)
+
+
+# -------------------------------------------------------------------------------------- campaign
+
+@dataclasses.dataclass
+class CampaignResult:
+    out: str  # directory
+    dataset: object  # xarray.Dataset (results.nc)
+    summary: dict  # summary.json
+    computed_chunks: int
+    resumed_chunks: int
+
+
+def run_campaign(spec: CampaignSpec, out, resume: bool = False, quiet: bool = False, log=None,
+                 workers: int | None = None, scheduler: str | None = None) -> CampaignResult:
+    """Run (or resume) `spec` into directory `out`: chunk files, then results.nc and summary.json."""
+    from tqdm import tqdm
+
+    from . import results
+
+    if workers is not None or scheduler is not None:
+        raise CampaignError("--workers / --scheduler (Dask) are not implemented yet (issue 4, item 6); "
+                            "run without them to use this process")
+    log = log or (lambda msg: None)
+    t0 = time.perf_counter()
+    plan = make_plan(spec)
+    spec, done = results.prepare_output(out, plan, resolve_chunk_size(spec), resume, log)
+    plan = dataclasses.replace(plan, spec=spec)
+    todo = [i for i in range(n_chunks(spec)) if i not in done]
+    remaining = int(sum(len(chunk_ids(spec, i)) for i in todo))
+    log(f"campaign {spec.name}: {spec.n} scenarios on {plan.config.name}, {n_chunks(spec)} chunks of "
+        f"{spec.chunk_size} ({spec.lanes} lanes per compiled call); {len(done)} chunk(s) already done")
+    bar = tqdm(total=remaining, unit="scen", desc=spec.name, disable=quiet or not remaining, smoothing=0.1,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total} scenarios [{elapsed}<{remaining}, {rate_fmt}]{postfix}")
+    try:
+        for index in todo:
+            bar.set_postfix_str(f"chunk {index + 1}/{n_chunks(spec)}")
+            c0 = time.perf_counter()
+            arrays = run_chunk(spec, index, progress=bar.update)
+            results.write_chunk(out, plan, index, arrays, wall_s=time.perf_counter() - c0)
+    finally:
+        bar.close()
+    dataset = results.assemble(out, plan)
+    summary = results.write_summary(out, plan, dataset, wall_s=time.perf_counter() - t0, computed=len(todo),
+                                    resumed=len(done))
+    return CampaignResult(str(out), dataset, summary, len(todo), len(done))

@@ -1,0 +1,219 @@
+"""From a campaign spec to the model, the design and the batched inputs of each scenario.
+
+`make_plan(spec)` loads the configuration, decides which effects are compiled in (an
+effect whose variables stay at their neutral value in the whole space is left out),
+samples the design and checks every track analytically against the zenith and
+altitude limits. `scenario_inputs(plan, ids)` turns design rows into the per-lane
+leaves that vary (friction levels, effect parameters, field-profile parameters) and
+one PRNG key per scenario; everything else stays unbatched, shared by all lanes.
+
+How the variables enter (SI inside, docs/campaigns.md):
+
+    friction.coulomb  = Fc * coulomb_scale       friction.stiction = Fs * stiction_scale
+    friction.viscous  = Fv * viscous_scale       friction_scale.factor = friction_factor
+    position_friction: coulomb_cos[k-1] = stiction_cos[k-1] = A_k cos(phi_k), *_sin[k-1] = A_k sin(phi_k)
+    backlash.width    = backlash_width (arcsec -> rad), backlash.initial_contact = backlash_contact
+    field profile:    dec = dec + pointing_error, ha = ha + OMEGA_EARTH (start_delay - pre_roll)
+
+The simulated (preset) track is the commanded one: computed for the mis-pointed
+declination and the delayed hour angle, and started `pre_roll` before the exposure,
+so that the exposure starts at the preset track's hour angle ha + OMEGA_EARTH start_delay.
+The sensor-noise key of scenario s is fold_in(PRNGKey(seed), s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from .. import ARCSEC
+from .sampling import sample_design
+from .spec import _HARMONICS, CampaignError, CampaignSpec, spec_hash
+
+FLAG_BITS = {"zenith_limit": 1, "altitude_limit": 2, "motor_saturated": 4, "non_finite": 8}
+PROFILE = "field"
+BENIGN = {"dec": -60.0, "ha": -1.0}  # the stand-in row of padding and unsimulated lanes (results dropped)
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Everything a chunk needs, derived deterministically from the spec."""
+
+    spec: CampaignSpec
+    hash: str
+    config: Any  # jaxsim.config.Config
+    model: Any  # jaxsim.model.Model (static)
+    params: dict  # unbatched parameter tree
+    design: dict[str, np.ndarray]  # variable -> (n,), file units
+    n_pre: int  # ticks of pre-roll
+    n_exp: int  # ticks of exposure
+    min_zenith_distance: np.ndarray  # (n,) deg over the simulated track (pre-roll + exposure)
+    max_zenith_distance: np.ndarray  # (n,) deg
+    flags: np.ndarray  # (n,) int32, the analytic flags (zenith_limit, altitude_limit)
+    simulate: np.ndarray  # (n,) bool, scenarios that are simulated
+
+    @property
+    def n(self) -> int:
+        return self.spec.n
+
+
+def config_fingerprint(config) -> str:
+    return json.dumps({"name": config.name, "axis": config.axis,
+                       "sections": {s: {k: e.value for k, e in entries.items()} for s, entries in config.sections.items()}},
+                      sort_keys=True)
+
+
+def _active(spec: CampaignSpec, names, neutral: float) -> bool:
+    return any(spec.axis(n).kind != "fixed" or spec.axis(n).value != neutral for n in names)
+
+
+def compiled_effects(spec: CampaignSpec) -> dict[str, dict]:
+    """The effects the campaign needs (each at its defaults; the varying leaves come per lane)."""
+    effects = {}
+    if _active(spec, [f"position_friction_amplitude_{k}" for k in _HARMONICS], 0.0):
+        effects["position_friction"] = {}
+    if _active(spec, ["backlash_width"], 0.0):
+        effects["backlash"] = {}
+    if _active(spec, ["friction_factor"], 1.0):
+        effects["friction_scale"] = {}
+    return effects
+
+
+def ticks(seconds: float, dt: float, key: str, origin: str) -> int:
+    n = round(seconds / dt)
+    if abs(n * dt - seconds) > 1e-9 * max(1.0, seconds):
+        raise CampaignError(f"{origin}: {key} = {seconds} s is not a whole number of controller periods ({dt} s)")
+    return int(n)
+
+
+_PLANS: dict[str, Plan] = {}
+
+
+def make_plan(spec: CampaignSpec) -> Plan:
+    """The plan of `spec` (cached per process: Dask workers build it once)."""
+    from ..config import ConfigError, load_config
+    from ..model import EffectError, make_model
+
+    origin = spec.source
+    try:
+        config = load_config(spec.config)
+    except ConfigError as exc:
+        raise CampaignError(f"{origin}: config: {exc}") from None
+    digest = spec_hash(spec, config_fingerprint(config))
+    if digest in _PLANS:
+        return dataclasses.replace(_PLANS[digest], spec=spec)
+    if config.axis != "rotary":
+        raise CampaignError(f"{origin}: config: {config.name} is a {config.axis} axis; campaigns track the field "
+                            "rotation (rotary configurations)")
+    try:
+        model, params = make_model(config, effects=compiled_effects(spec), compensation=spec.compensation,
+                                   noise=spec.noise)
+    except EffectError as exc:
+        raise CampaignError(f"{origin}: space: {exc}") from None
+    n_pre = ticks(spec.pre_roll, model.dt, "pre_roll", origin)
+    n_exp = ticks(spec.exposure, model.dt, "exposure", origin)
+    design = sample_design(spec)
+    fc = params["friction"]["coulomb"] * design["coulomb_scale"]
+    fs = params["friction"]["stiction"] * design["stiction_scale"]
+    bad = np.nonzero(fc > fs)[0]
+    if bad.size:
+        i = int(bad[0])
+        raise CampaignError(f"{origin}: space.coulomb_scale / space.stiction_scale: scenario {i} has Fc = {fc[i]:.4g} "
+                            f"> Fs = {fs[i]:.4g} N m ({config.name}: Fc {float(params['friction']['coulomb']):g}, "
+                            f"Fs {float(params['friction']['stiction']):g}); narrow the scale ranges")
+    zmin, zmax = track_zenith_distances(spec, design, (n_pre + n_exp) * model.dt)
+    flags = np.zeros(spec.n, np.int32)
+    flags[zmin < spec.zenith_limit] |= FLAG_BITS["zenith_limit"]
+    flags[zmax > spec.max_zenith_distance] |= FLAG_BITS["altitude_limit"]
+    simulate = (flags & FLAG_BITS["altitude_limit"]) == 0
+    if spec.on_zenith == "skip":
+        simulate &= (flags & FLAG_BITS["zenith_limit"]) == 0
+    plan = Plan(spec, digest, config, model, params, design, n_pre, n_exp, zmin, zmax, flags, simulate)
+    _PLANS[digest] = plan
+    return plan
+
+
+def commanded_track(spec: CampaignSpec, design: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(dec, hour angle at the start of the simulation) of the preset track, rad."""
+    from ..trajectory import OMEGA_EARTH
+
+    dec = np.deg2rad(design["dec"]) + design["pointing_error"] * ARCSEC
+    ha = design["ha"] * (math.pi / 12) + OMEGA_EARTH * (design["start_delay"] - spec.pre_roll)
+    return dec, ha
+
+
+def track_zenith_distances(spec: CampaignSpec, design: dict[str, np.ndarray], duration: float):
+    """Smallest and largest zenith distance (deg) along each preset track over `duration` s, analytically.
+
+    At fixed declination the altitude rises with cos(h): the track comes closest to the zenith at
+    the hour angle of the interval nearest to transit (h = 0) and lowest at an end or at the lower
+    culmination (h = pi)."""
+    from ..trajectory import OMEGA_EARTH, zenith_distance
+
+    dec, h0 = commanded_track(spec, design)
+    h0 = np.mod(h0 + math.pi, 2 * math.pi) - math.pi  # [-pi, pi)
+    h1 = h0 + OMEGA_EARTH * duration  # < h0 + pi for tracks of <= 12 h
+
+    def zd(h):
+        return np.rad2deg(np.asarray(zenith_distance(dec, h), np.float64))
+
+    zmin = zd(np.clip(0.0, h0, h1))
+    zmax = np.maximum(zd(h0), zd(h1))
+    lower = (h0 <= math.pi) & (h1 >= math.pi)
+    zmax = np.where(lower, np.maximum(zmax, zd(np.full_like(h0, math.pi))), zmax)
+    return zmin, zmax
+
+
+def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None = None):
+    """Per-lane inputs of scenarios `ids`: (varying params, varying profile params, keys), numpy.
+
+    Lanes where `substitute` is True get the BENIGN stand-in instead (padding, unsimulated
+    scenarios); their results are dropped by the caller."""
+    import jax
+
+    spec = plan.spec
+    ids = np.asarray(ids, np.int64)
+    rows = {name: values[np.clip(ids, 0, plan.n - 1)].copy() for name, values in plan.design.items()}
+    if substitute is not None and substitute.any():
+        for name in rows:
+            rows[name][substitute] = BENIGN.get(name, _neutral(name, plan))
+    base = plan.params
+    friction = {"coulomb": float(base["friction"]["coulomb"]) * rows["coulomb_scale"],
+                "stiction": float(base["friction"]["stiction"]) * rows["stiction_scale"],
+                "viscous": float(base["friction"]["viscous"]) * rows["viscous_scale"]}
+    varying: dict[str, Any] = {"friction": friction, "effects": {}}
+    effects = plan.model.effects
+    if "position_friction" in effects:
+        amp = np.stack([rows[f"position_friction_amplitude_{k}"] for k in _HARMONICS], axis=-1)
+        phase = np.deg2rad(np.stack([rows[f"position_friction_phase_{k}"] for k in _HARMONICS], axis=-1))
+        cos, sin = amp * np.cos(phase), amp * np.sin(phase)
+        varying["effects"]["position_friction"] = {"coulomb_cos": cos, "coulomb_sin": sin,
+                                                   "stiction_cos": cos.copy(), "stiction_sin": sin.copy()}
+    if "backlash" in effects:
+        varying["effects"]["backlash"] = {"width": rows["backlash_width"] * ARCSEC,
+                                          "initial_contact": rows["backlash_contact"]}
+    if "friction_scale" in effects:
+        varying["effects"]["friction_scale"] = {"factor": rows["friction_factor"]}
+    dec, ha = commanded_track(spec, rows)
+    profile = {"dec": dec, "ha": ha}
+    base_key = jax.random.PRNGKey(spec.seed)
+    keys = np.asarray(jax.vmap(lambda i: jax.random.fold_in(base_key, i))(np.asarray(np.maximum(ids, 0), np.uint32)))
+    return varying, profile, keys
+
+
+def _neutral(name: str, plan: Plan) -> float:
+    """A harmless value of a varying variable for stand-in lanes: the middle of its range."""
+    lo, hi = plan.spec.axis(name).extremes()
+    return 0.5 * (lo + hi)
+
+
+def profile_constants(spec: CampaignSpec) -> dict:
+    """The field-profile parameters shared by all lanes."""
+    from ..profiles import profile_params
+
+    p = profile_params(PROFILE, refraction=1.0 if spec.refraction else 0.0)
+    return {k: v for k, v in p.items() if k not in ("dec", "ha")}

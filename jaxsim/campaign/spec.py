@@ -1,0 +1,426 @@
+"""Campaign files: a TOML description of a Monte-Carlo campaign, parsed and checked.
+
+A campaign file (every key optional; an empty file is the default sky sweep)::
+
+    name = "sky-sweep"
+    config = "micado"            # shipped configuration name, or a TOML path (relative to this file)
+    n = 5000                     # scenarios (sobol); grid: a multiple of the grid size
+    seed = 0                     # Sobol scrambling and the sensor-noise keys
+    sampling = "sobol"           # sobol | grid
+    exposure = 120.0             # s, the evaluated window
+    pre_roll = 10.0              # s tracked before the exposure (start transient, not evaluated)
+    zenith_limit = 1.5           # deg; a track closer to the zenith is flagged
+    on_zenith = "skip"           # skip: flag without simulating | simulate: simulate and flag
+    max_zenith_distance = 70.0   # deg; a track lower in the sky is flagged and not simulated
+    compensation = "none"        # none | lugre
+    noise = true                 # sensor noise
+    refraction = false           # the preset track follows the apparent (refracted) altitude
+    lanes = 256                  # scenarios per compiled call (part of the results' bits)
+    chunk_size = 0               # scenarios per chunk file; 0: from the available memory
+
+    [space]                      # absent: the default sky sweep; present: only these vary
+    dec = { min = -80.0, max = 20.0 }       # sampled (sobol), or drawn per grid point (grid)
+    ha = { min = -3.0, max = 3.0, points = 13 }   # grid axis: linspace (sampling = "grid" only)
+    friction_factor = { values = [1, 2, 4] }      # grid axis, or a uniform pick (sobol)
+    backlash_width = 10.0                   # fixed
+
+The scenario variables (`VARIABLES`) have units of their own (deg, h, arcsec, s,
+relative factors); docs/campaigns.md explains each one and how it enters the model.
+Every error names the file and the key (`space.dec.min`, `exposure`, ...).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from ..model import COMPENSATIONS
+
+
+class CampaignError(ValueError):
+    """A campaign file or option that cannot be used; the message names the key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Variable:
+    unit: str  # the campaign file's unit
+    nominal: float  # value when the variable is not in [space]
+    lower: float  # allowed range, inclusive
+    upper: float
+    meaning: str
+
+
+_HARMONICS = (1, 2, 3, 4)  # position_friction carries harmonics k = 1..4 (jaxsim/effects/position_friction.py)
+
+# The scenario space. Order matters only for the columns of the Sobol design (it is fixed here, so
+# the design does not depend on the order of the keys in a file).
+VARIABLES: dict[str, Variable] = {
+    "dec": Variable("deg", -30.0, -90.0, 90.0, "target declination"),
+    "ha": Variable("h", -1.0, -12.0, 12.0, "hour angle at the start of the exposure"),
+    "coulomb_scale": Variable("1", 1.0, 0.0, 100.0, "factor on the Coulomb level Fc (the seed's +-20 %: 0.8..1.2)"),
+    "stiction_scale": Variable("1", 1.0, 0.0, 100.0, "factor on the static (breakaway) level Fs"),
+    "viscous_scale": Variable("1", 1.0, 0.0, 100.0, "factor on the viscous coefficient Fv"),
+    "friction_factor": Variable("1", 1.0, 0.0, 100.0,
+                                "friction-simulator factor on Fc, Fs and Fv together (effect friction_scale; "
+                                "the seed's test stand went up to 4x)"),
+    **{f"position_friction_amplitude_{k}": Variable(
+        "1", 0.0, 0.0, 0.99, f"relative amplitude A_{k} of the k = {k} harmonic of Fc and Fs in bearing angle: "
+                             f"levels x (1 + sum_k A_k cos(k theta - phi_k)) (effect position_friction)")
+       for k in _HARMONICS},
+    **{f"position_friction_phase_{k}": Variable("deg", 0.0, -720.0, 720.0, f"phase phi_{k} of that harmonic")
+       for k in _HARMONICS},
+    "backlash_width": Variable("arcsec", 0.0, 0.0, 3600.0, "free play of the pinion/gear mesh at the bearing "
+                                                           "(effect backlash)"),
+    "backlash_contact": Variable("1", 0.0, -1.0, 1.0, "where in the gap the run starts: -1 negative flank, "
+                                                      "0 centred, +1 positive flank"),
+    "pointing_error": Variable("arcsec", 0.0, -3600.0, 3600.0, "declination error of the preset track "
+                                                               "(seed eq. 22)"),
+    "start_delay": Variable("s", 0.0, -600.0, 600.0, "time offset of the preset track (seed eq. 23, as "
+                                                     "jaxsim.trajectory.commanded_minus_true_field)"),
+}
+
+# The default sky sweep's space: the observable sky around the zenith (ELT, latitude -24.6 deg) and the
+# friction the bearing may show (the seed's +-20 %, angle-dependent levels, a small mesh play) with the
+# trajectory errors of the seed's section 2.5 (1 arcsec, 1 s).
+DEFAULT_SPACE: dict[str, Any] = {
+    "dec": {"min": -80.0, "max": 20.0},
+    "ha": {"min": -3.0, "max": 3.0},
+    "coulomb_scale": {"min": 0.8, "max": 1.2},
+    "stiction_scale": {"min": 0.8, "max": 1.2},
+    "position_friction_amplitude_1": {"min": 0.0, "max": 0.1},
+    "position_friction_phase_1": {"min": 0.0, "max": 360.0},
+    "position_friction_amplitude_4": {"min": 0.0, "max": 0.1},
+    "position_friction_phase_4": {"min": 0.0, "max": 360.0},
+    "backlash_width": {"min": 0.0, "max": 20.0},
+    "pointing_error": {"min": -1.0, "max": 1.0},
+    "start_delay": {"min": 0.0, "max": 1.0},
+}
+
+DEFAULT_NAME = "sky-sweep"
+DEFAULT_DESCRIPTION = ("the default sky sweep: declination x hour angle x friction draws (Sobol) on the micado "
+                       "configuration")
+
+SAMPLINGS = ("sobol", "grid")
+ON_ZENITH = ("skip", "simulate")
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """How one scenario variable varies: fixed, a range (sampled / drawn), a grid axis or a value list."""
+
+    name: str
+    value: float | None = None  # fixed
+    min: float | None = None  # range
+    max: float | None = None
+    points: int | None = None  # range as a grid axis (linspace)
+    values: tuple[float, ...] | None = None  # listed values
+
+    @property
+    def kind(self) -> str:
+        if self.value is not None:
+            return "fixed"
+        if self.values is not None:
+            return "values"
+        return "grid" if self.points is not None else "range"
+
+    def grid_values(self) -> tuple[float, ...]:
+        if self.values is not None:
+            return self.values
+        return tuple(float(x) for x in _linspace(self.min, self.max, self.points))
+
+    def extremes(self) -> tuple[float, float]:
+        if self.kind == "fixed":
+            return self.value, self.value
+        if self.kind == "values":
+            return min(self.values), max(self.values)
+        return self.min, self.max
+
+    def to_dict(self) -> Any:
+        if self.kind == "fixed":
+            return self.value
+        if self.kind == "values":
+            return {"values": list(self.values)}
+        d = {"min": self.min, "max": self.max}
+        if self.points is not None:
+            d["points"] = self.points
+        return d
+
+
+def _linspace(a, b, n):
+    return [a + (b - a) * i / (n - 1) for i in range(n)]
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignSpec:
+    """A parsed campaign; the same spec (and configuration) gives the same results, bit for bit."""
+
+    name: str = DEFAULT_NAME
+    description: str = DEFAULT_DESCRIPTION
+    config: str = "micado"
+    n: int = 5000
+    seed: int = 0
+    sampling: str = "sobol"
+    draws: int = 1  # grid: scenarios per grid point (n / grid size)
+    exposure: float = 120.0  # s
+    pre_roll: float = 10.0  # s
+    zenith_limit: float = 1.5  # deg
+    on_zenith: str = "skip"
+    max_zenith_distance: float = 70.0  # deg
+    compensation: str = "none"
+    noise: bool = True
+    refraction: bool = False
+    lanes: int = 256
+    chunk_size: int = 0  # 0: auto (not part of the results, nor of the hash)
+    space: tuple[Axis, ...] = ()
+    source: str = "default"  # where it came from (not part of the hash)
+
+    def axis(self, name: str) -> Axis:
+        for a in self.space:
+            if a.name == name:
+                return a
+        return Axis(name, value=VARIABLES[name].nominal)
+
+    def axes(self) -> list[Axis]:
+        """One axis per variable of VARIABLES, in that order (the unlisted ones fixed at nominal)."""
+        return [self.axis(name) for name in VARIABLES]
+
+    def grid_axes(self) -> list[Axis]:
+        return [a for a in self.axes() if a.kind in ("grid", "values")] if self.sampling == "grid" else []
+
+    def grid_size(self) -> int:
+        return math.prod(len(a.grid_values()) for a in self.grid_axes())
+
+    def to_dict(self) -> dict:
+        """The spec as plain data (campaign.json, results attributes); `from_dict` reads it back."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("space",)}
+        d["space"] = {a.name: a.to_dict() for a in self.space}
+        return d
+
+    def hash_dict(self) -> dict:
+        """What the results depend on: everything but chunk_size and source."""
+        d = self.to_dict()
+        d.pop("chunk_size")
+        d.pop("source")
+        return d
+
+
+def spec_hash(spec: CampaignSpec, config_fingerprint: str) -> str:
+    """sha256 over the spec (less chunk_size, source) and the configuration's content."""
+    text = json.dumps({"spec": spec.hash_dict(), "config": config_fingerprint}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# ------------------------------------------------------------------------------------------ parsing
+
+_TOP = {f.name for f in dataclasses.fields(CampaignSpec)} - {"space", "source"} | {"space"}
+
+
+def _where(origin, key):
+    return f"{origin}: {key}"
+
+
+def _number(origin, key, value, integer=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        kind = "a whole number" if integer else "a number"
+        raise CampaignError(f"{_where(origin, key)} must be {kind}, got {value!r}")
+    if not math.isfinite(value):
+        raise CampaignError(f"{_where(origin, key)} must be finite, got {value!r}")
+    if integer and value != int(value):
+        raise CampaignError(f"{_where(origin, key)} must be a whole number, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _choice(origin, key, value, allowed):
+    if value not in allowed:
+        raise CampaignError(f"{_where(origin, key)} must be one of {', '.join(allowed)}, got {value!r}")
+    return value
+
+
+def _axis(origin: str, name: str, raw: Any, sampling: str) -> Axis:
+    key = f"space.{name}"
+    var = VARIABLES[name]
+
+    def bounded(k, x):
+        if not var.lower <= x <= var.upper:
+            raise CampaignError(f"{_where(origin, k)} = {x!r} {var.unit} is outside the allowed "
+                                f"[{var.lower}, {var.upper}] {var.unit} ({var.meaning})")
+        return x
+
+    if not isinstance(raw, dict):
+        return Axis(name, value=bounded(key, _number(origin, key, raw)))
+    unknown = sorted(set(raw) - {"min", "max", "points", "values"})
+    if unknown:
+        raise CampaignError(f"{_where(origin, key)}: unknown key '{unknown[0]}' (a variable is a number, "
+                            "{ min, max }, { min, max, points } or { values = [...] })")
+    if "values" in raw:
+        if set(raw) - {"values"}:
+            raise CampaignError(f"{_where(origin, key)}: 'values' excludes min, max and points")
+        vals = raw["values"]
+        if not isinstance(vals, list) or not vals:
+            raise CampaignError(f"{_where(origin, key + '.values')} must be a non-empty list of numbers")
+        return Axis(name, values=tuple(bounded(f"{key}.values", _number(origin, f"{key}.values", v)) for v in vals))
+    for k in ("min", "max"):
+        if k not in raw:
+            raise CampaignError(f"{_where(origin, key)}: '{k}' missing (a range needs min and max)")
+    lo = bounded(f"{key}.min", _number(origin, f"{key}.min", raw["min"]))
+    hi = bounded(f"{key}.max", _number(origin, f"{key}.max", raw["max"]))
+    if not lo < hi:
+        raise CampaignError(f"{_where(origin, key)}: min ({lo}) must be < max ({hi})")
+    points = None
+    if "points" in raw:
+        if sampling != "grid":
+            raise CampaignError(f"{_where(origin, key + '.points')}: points need sampling = \"grid\" "
+                                f"(sampling is \"{sampling}\")")
+        points = _number(origin, f"{key}.points", raw["points"], integer=True)
+        if points < 2:
+            raise CampaignError(f"{_where(origin, key + '.points')} must be >= 2, got {points}")
+    return Axis(name, min=lo, max=hi, points=points)
+
+
+def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = None) -> CampaignSpec:
+    """A checked CampaignSpec from the TOML table `data` (CampaignError names the key)."""
+    unknown = sorted(set(data) - _TOP)
+    if unknown:
+        raise CampaignError(f"{origin}: unknown key '{unknown[0]}' (allowed: {', '.join(sorted(_TOP))})")
+    d = CampaignSpec()
+    kw: dict[str, Any] = {"source": origin}
+    if "space" in data:  # not the default sky sweep: named after the file unless it says otherwise
+        kw["name"] = Path(origin).stem if origin.endswith(".toml") else "campaign"
+        kw["description"] = ""
+    for key in ("name", "description", "config"):
+        if key in data:
+            if not isinstance(data[key], str) or (key != "description" and not data[key].strip()):
+                raise CampaignError(f"{_where(origin, key)} must be a non-empty string")
+            kw[key] = data[key]
+    if "config" in kw:
+        kw["config"] = resolve_config(kw["config"], base_dir)
+    for key in ("noise", "refraction"):
+        if key in data:
+            if not isinstance(data[key], bool):
+                raise CampaignError(f"{_where(origin, key)} must be true or false, got {data[key]!r}")
+            kw[key] = data[key]
+    kw["sampling"] = _choice(origin, "sampling", data.get("sampling", d.sampling), SAMPLINGS)
+    kw["on_zenith"] = _choice(origin, "on_zenith", data.get("on_zenith", d.on_zenith), ON_ZENITH)
+    kw["compensation"] = _choice(origin, "compensation", data.get("compensation", d.compensation), COMPENSATIONS)
+    for key in ("n", "seed", "draws", "lanes", "chunk_size"):
+        if key in data:
+            kw[key] = _number(origin, key, data[key], integer=True)
+    for key in ("exposure", "pre_roll", "zenith_limit", "max_zenith_distance"):
+        if key in data:
+            kw[key] = _number(origin, key, data[key])
+    if "space" in data:
+        space = data["space"]
+        if not isinstance(space, dict) or not space:
+            raise CampaignError(f"{_where(origin, 'space')} must be a table of scenario variables")
+    else:
+        space = DEFAULT_SPACE
+    bad = sorted(set(space) - set(VARIABLES))
+    if bad:
+        raise CampaignError(f"{_where(origin, 'space.' + bad[0])}: unknown scenario variable "
+                            f"(known: {', '.join(VARIABLES)})")
+    kw["space"] = tuple(_axis(origin, name, space[name], kw["sampling"]) for name in VARIABLES if name in space)
+    return check_spec(dataclasses.replace(d, **kw), origin, n_given="n" in data, draws_given="draws" in data)
+
+
+def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = True,
+               draws_given: bool = True) -> CampaignSpec:
+    """Value checks (also after command-line overrides); resolves n and draws for grids."""
+    if spec.seed < 0:
+        raise CampaignError(f"{_where(origin, 'seed')} must be >= 0, got {spec.seed}")
+    if spec.lanes < 1:
+        raise CampaignError(f"{_where(origin, 'lanes')} must be >= 1, got {spec.lanes}")
+    if spec.chunk_size < 0 or (spec.chunk_size and spec.chunk_size % spec.lanes):
+        raise CampaignError(f"{_where(origin, 'chunk_size')} must be 0 (auto) or a positive multiple of lanes "
+                            f"({spec.lanes}), got {spec.chunk_size}")
+    if not spec.exposure > 0:
+        raise CampaignError(f"{_where(origin, 'exposure')} must be > 0 s, got {spec.exposure}")
+    if spec.pre_roll < 0:
+        raise CampaignError(f"{_where(origin, 'pre_roll')} must be >= 0 s, got {spec.pre_roll}")
+    if spec.exposure + spec.pre_roll > 12 * 3600:
+        raise CampaignError(f"{_where(origin, 'exposure')}: pre_roll + exposure must not exceed 12 h")
+    if not 0 <= spec.zenith_limit < 90:
+        raise CampaignError(f"{_where(origin, 'zenith_limit')} must lie in [0, 90) deg, got {spec.zenith_limit}")
+    if not spec.zenith_limit < spec.max_zenith_distance <= 90:
+        raise CampaignError(f"{_where(origin, 'max_zenith_distance')} must lie in (zenith_limit, 90] deg, "
+                            f"got {spec.max_zenith_distance}")
+    amplitude = sum(spec.axis(f"position_friction_amplitude_{k}").extremes()[1] for k in _HARMONICS)
+    if amplitude >= 1:
+        raise CampaignError(f"{_where(origin, 'space.position_friction_amplitude_1')}: the amplitudes A_1..A_4 "
+                            f"may reach {amplitude:g} together; their sum must stay < 1 (friction levels > 0)")
+    if spec.sampling == "grid":
+        size = spec.grid_size()
+        if not spec.grid_axes():
+            raise CampaignError(f"{_where(origin, 'sampling')}: \"grid\" needs at least one grid axis in [space] "
+                                "({ min, max, points } or { values = [...] })")
+        if spec.draws < 1:
+            raise CampaignError(f"{_where(origin, 'draws')} must be >= 1, got {spec.draws}")
+        if n_given:
+            if spec.n % size:
+                raise CampaignError(f"{_where(origin, 'n')} = {spec.n} is not a multiple of the grid size {size}")
+            draws = spec.n // size
+            if draws_given and draws != spec.draws:
+                raise CampaignError(f"{_where(origin, 'n')} = {spec.n} disagrees with draws = {spec.draws} "
+                                    f"x grid size {size}")
+            spec = dataclasses.replace(spec, draws=draws)
+        return dataclasses.replace(spec, n=size * spec.draws)
+    if draws_given and spec.draws != 1:
+        raise CampaignError(f"{_where(origin, 'draws')} applies to sampling = \"grid\" only")
+    if spec.n < 1:
+        raise CampaignError(f"{_where(origin, 'n')} must be >= 1, got {spec.n}")
+    return spec
+
+
+def resolve_config(config: str, base_dir: Path | None) -> str:
+    """A shipped name stays a name; a file path becomes absolute (relative to the campaign file)."""
+    from ..config import list_configs
+
+    if config in list_configs():
+        return config
+    path = Path(config)
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    return str(path.resolve())
+
+
+def load_spec(path: str | Path | None = None) -> CampaignSpec:
+    """The campaign in TOML file `path`; None: the default sky sweep."""
+    if path is None:
+        return CampaignSpec(space=parse_spec({}).space, source="default")
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CampaignError(f"{path}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{path}: not valid TOML: {exc}") from None
+    return parse_spec(data, str(path), path.parent)
+
+
+def from_dict(d: dict, origin: str = "campaign.json") -> CampaignSpec:
+    """The spec written by `CampaignSpec.to_dict` (a results directory's campaign.json)."""
+    data = {k: v for k, v in d.items() if k != "source"}
+    spec = parse_spec(data, origin)
+    return dataclasses.replace(spec, source=d.get("source", origin))
+
+
+def with_overrides(spec: CampaignSpec, config: str | None = None, n: int | None = None, seed: int | None = None,
+                   chunk_size: int | None = None) -> CampaignSpec:
+    """Command-line overrides, checked like the file's values."""
+    kw: dict[str, Any] = {}
+    if config is not None:
+        kw["config"] = resolve_config(config, Path.cwd())
+    if seed is not None:
+        kw["seed"] = seed
+    if chunk_size is not None:
+        kw["chunk_size"] = chunk_size
+    if n is not None:
+        kw["n"] = n
+    spec = dataclasses.replace(spec, **kw)
+    return check_spec(spec, "command line", n_given=n is not None, draws_given=False)

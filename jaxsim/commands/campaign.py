@@ -1,0 +1,207 @@
+"""Run a Monte-Carlo campaign: many closed-loop field-rotation tracks over the sky and the friction.
+
+Each scenario tracks the preset field-rotation track of one target (declination, hour angle
+at the exposure start) with its own friction (Coulomb/Stribeck scales, position-dependent
+levels, backlash, friction-simulator factor), trajectory errors (pointing error, start delay)
+and sensor-noise seed: from rest over a pre-roll (default 10 s, not evaluated), then the
+exposure (default 120 s). Per scenario: rms, peak-to-valley and max |error| of the encoder
+error, the true instrument error (support twist included), the preset-track error, peak
+velocity and motor torque, pass/fail against 2 arcsec rms and 6 arcsec PtV, and flags with
+their reason (zenith limit, altitude limit, motor saturated, non-finite). The campaign file
+is documented in docs/campaigns.md; examples in campaigns/. Without a file: the default sky
+sweep (micado, 5000 scenarios, Sobol over declination x hour angle x friction draws).
+
+Writes DIR/campaign.json (the spec), DIR/chunks/chunk_NNNNN.nc (each finished chunk,
+atomically), then DIR/results.nc (xarray/NetCDF: scenario variables as coordinates, every
+metric a variable) and DIR/summary.json. An interrupted campaign (Ctrl-C, kill, power
+loss) continues from its finished chunks with --resume; the results are the same as
+those of an uninterrupted run. The same seed gives identical results, whatever the chunk
+size and the number of devices.
+
+On CPU the chunk's blocks run on --devices host devices (XLA_FLAGS
+--xla_force_host_platform_device_count): XLA reads the flag when JAX starts, so `derot
+campaign` re-executes itself once with it set (flags already in XLA_FLAGS win).
+
+Examples:
+  derot campaign                                   # the default sky sweep into out/sky-sweep
+  derot campaign campaigns/friction_study.toml --n 512 --out out/friction
+  derot campaign --n 1000 --seed 3 --out out/sweep-1000
+  derot campaign --resume out/sweep-1000           # after an interruption
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+NAME = "campaign"
+HELP = "Monte-Carlo campaign over the sky and the friction: results.nc + summary.json"
+_REEXEC = "DEROT_CAMPAIGN_REEXEC"
+_DEVICE_FLAG = "--xla_force_host_platform_device_count"
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return value
+
+
+def add_arguments(p):
+    p.add_argument("campaign", nargs="?", metavar="CAMPAIGN.toml",
+                   help="campaign file (docs/campaigns.md; examples in campaigns/); default: the default sky sweep")
+    p.add_argument("--config", metavar="NAME",
+                   help="configuration name (derot config list) or TOML path, instead of the file's (default micado)")
+    p.add_argument("--n", type=_positive_int, metavar="N",
+                   help="number of scenarios, instead of the file's (grid sampling: a multiple of the grid size)")
+    p.add_argument("--seed", type=_nonnegative_int, metavar="S",
+                   help="seed of the Sobol design and of the sensor noise, instead of the file's (default 0)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: out/<campaign name>)")
+    p.add_argument("--resume", nargs="?", const=True, default=False, metavar="DIR",
+                   help="continue the interrupted campaign in DIR (or in --out) from its finished chunks; "
+                        "refused if the campaign file or options give another spec")
+    p.add_argument("--chunk-size", type=_nonnegative_int, metavar="N",
+                   help="scenarios per chunk file, a multiple of the file's lanes (default 0: from the available "
+                        "memory and devices); results do not depend on it")
+    p.add_argument("--devices", type=_positive_int, default=os.cpu_count() or 1, metavar="K",
+                   help="CPU host devices to run blocks on concurrently (default: the number of CPU cores; "
+                        "1 leaves XLA_FLAGS alone); on a GPU the GPUs are used")
+    scale = p.add_mutually_exclusive_group()
+    scale.add_argument("--workers", type=_positive_int, metavar="K",
+                       help="run the chunks on a local Dask cluster of K workers (not implemented yet)")
+    scale.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the chunks on an existing Dask distributed scheduler (not implemented yet)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary lines")
+
+
+def _device_flags(n: int) -> str:
+    current = os.environ.get("XLA_FLAGS", "")
+    if _DEVICE_FLAG in current or n <= 1:
+        return current
+    return f"{current} {_DEVICE_FLAG}={n}".strip()
+
+
+def _maybe_reexec(n_devices: int) -> None:
+    """Start again with XLA_FLAGS asking for `n_devices` host devices, if JAX started without them."""
+    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
+
+    wanted = _device_flags(n_devices)
+    if wanted == os.environ.get("XLA_FLAGS", ""):
+        return
+    if not xla_bridge.backends_are_initialized():
+        os.environ["XLA_FLAGS"] = wanted
+        return
+    if (os.environ.get(_REEXEC) or os.path.basename(sys.argv[0]) not in ("derot", "cli.py")
+            or "campaign" not in sys.argv[1:]):
+        return  # called from Python (tests, scripts): run on the devices there are
+    sys.stdout.flush()
+    sys.stderr.flush()
+    env = dict(os.environ, XLA_FLAGS=wanted, **{_REEXEC: "1"})
+    os.execve(sys.executable, [sys.executable, "-m", "jaxsim.cli", *sys.argv[1:]], env)
+
+
+def execute(args):
+    """Run the campaign the parsed arguments describe; returns (CampaignResult, output directory)."""
+    from pathlib import Path
+
+    from jaxsim.cli import UserError
+
+    if args.workers is not None or args.scheduler is not None:
+        raise UserError("--workers / --scheduler (Dask) are not implemented yet (issue 4, item 6); "
+                        "run without them to use this process")
+    _maybe_reexec(args.devices)
+
+    from jaxsim.campaign import CampaignError, load_spec, run_campaign, with_overrides
+    from jaxsim.campaign.results import read_manifest
+    from jaxsim.campaign.spec import from_dict
+
+    def log(msg):
+        if not args.quiet:
+            print(f"derot campaign: {msg}", file=sys.stderr, flush=True)
+
+    out = None
+    try:
+        if args.resume:
+            if args.resume is not True:
+                if args.out and Path(args.out) != Path(args.resume):
+                    raise UserError(f"--resume {args.resume} and --out {args.out} name different directories")
+                out = Path(args.resume)
+            elif args.out:
+                out = Path(args.out)
+            else:
+                raise UserError("--resume needs the directory: --resume DIR (or --out DIR)")
+            spec = load_spec(args.campaign) if args.campaign else from_dict(read_manifest(out)["spec"], str(out))
+        else:
+            spec = load_spec(args.campaign)
+        spec = with_overrides(spec, config=args.config, n=args.n, seed=args.seed, chunk_size=args.chunk_size)
+        out = out or Path(args.out or Path("out") / spec.name)
+        return run_campaign(spec, out, resume=bool(args.resume), quiet=args.quiet, log=log), out
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        if out is not None:
+            print(f"derot campaign: interrupted; finished chunks are kept: derot campaign --resume {out}",
+                  file=sys.stderr)
+        raise
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from jaxsim.campaign.results import RESULTS, SUMMARY, format_summary
+
+    result, out = execute(args)
+    if not args.quiet:
+        print(format_summary(result.summary))
+        print(f"wrote {Path(out) / RESULTS} and {Path(out) / SUMMARY} ({result.computed_chunks} chunk(s) computed, "
+              f"{result.resumed_chunks} resumed)")
+    return 0
+
+
+def script_main(campaign_file, argv=None, tables=(), prog=None, description=None) -> int:
+    """main() of a campaign script (campaigns/*.py): `derot campaign CAMPAIGN_FILE` with the same
+    options (they only override the file), then for each (variable, bin edges, unit) of `tables`
+    the encoder rms and the pass fraction by bin of that variable."""
+    import argparse
+    from pathlib import Path
+
+    from jaxsim.campaign.results import RESULTS, SUMMARY, binned_table, format_summary, format_table
+    from jaxsim.cli import UserError
+    from jaxsim.config import ConfigError
+
+    parser = argparse.ArgumentParser(prog=prog, description=description,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    args.campaign = args.campaign or str(campaign_file)
+    try:
+        result, out = execute(args)
+    except (UserError, ConfigError) as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    if not args.quiet:
+        print(format_summary(result.summary))
+        for variable, edges, unit in tables:
+            print()
+            print(format_table(binned_table(result.dataset, variable, edges), variable, unit))
+        print(f"\nwrote {Path(out) / RESULTS} and {Path(out) / SUMMARY}")
+    return 0

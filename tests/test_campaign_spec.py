@@ -1,0 +1,227 @@
+"""Campaign files, the design and the analytic track checks (no closed-loop simulation here)."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxsim.campaign import CampaignError, load_spec, with_overrides
+from jaxsim.campaign.results import prepare_output
+from jaxsim.campaign.runner import auto_chunk_size, segments
+from jaxsim.campaign.sampling import sample_design
+from jaxsim.campaign.scenarios import FLAG_BITS, compiled_effects, make_plan, track_zenith_distances
+from jaxsim.campaign.spec import VARIABLES
+from jaxsim.cli import main
+from jaxsim.trajectory import ELT_LATITUDE, OMEGA_EARTH, zenith_distance
+
+CAMPAIGNS = Path(__file__).resolve().parents[1] / "campaigns"
+LAT = math.degrees(float(ELT_LATITUDE))
+
+
+def _spec(text: str, tmp_path, name="c.toml"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return load_spec(path)
+
+
+def test_no_file_is_the_sky_sweep_file():
+    default = load_spec()
+    shipped = load_spec(CAMPAIGNS / "sky_sweep.toml")
+    assert dataclasses.replace(default, source="") == dataclasses.replace(shipped, source="")
+    assert default.config == "micado" and default.n >= 5000 and default.sampling == "sobol"
+    assert {a.name for a in default.space} >= {"dec", "ha", "coulomb_scale", "stiction_scale"}
+
+
+@pytest.mark.parametrize("name", ["sky_sweep", "friction_study", "zenith_study"])
+def test_shipped_campaigns_parse_and_plan(name):
+    plan = make_plan(load_spec(CAMPAIGNS / f"{name}.toml"))
+    assert plan.n == plan.spec.n and plan.n_exp == 120_000 and plan.n_pre == 10_000
+
+
+@pytest.mark.parametrize("text,key", [
+    ("bogus = 1", "unknown key 'bogus'"),
+    ("n = 0", "n must be >= 1"),
+    ("n = 2.5", "n must be a whole number"),
+    ("n = true", "n must be a whole number"),
+    ("seed = -1", "seed must be >= 0"),
+    ("exposure = -1.0", "exposure must be > 0"),
+    ("pre_roll = -1.0", "pre_roll must be >= 0"),
+    ("lanes = 0", "lanes must be >= 1"),
+    ("lanes = 8\nchunk_size = 12", "chunk_size must be 0 (auto) or a positive multiple of lanes"),
+    ('sampling = "latin"', "sampling must be one of sobol, grid"),
+    ('on_zenith = "maybe"', "on_zenith must be one of skip, simulate"),
+    ('compensation = "magic"', "compensation must be one of none, lugre"),
+    ("zenith_limit = 95.0", "zenith_limit must lie in [0, 90)"),
+    ("max_zenith_distance = 1.0", "max_zenith_distance must lie in (zenith_limit, 90]"),
+    ("noise = 1", "noise must be true or false"),
+    ("[space]\nfoo = 1.0", "space.foo: unknown scenario variable"),
+    ("[space]\ndec = { min = 10.0, max = -10.0 }", "space.dec: min (10.0) must be < max (-10.0)"),
+    ("[space]\ndec = { min = -100.0, max = 0.0 }", "space.dec.min = -100.0 deg is outside"),
+    ("[space]\ndec = { min = -10.0 }", "space.dec: 'max' missing"),
+    ("[space]\ndec = { min = -10.0, max = 0.0, step = 1 }", "space.dec: unknown key 'step'"),
+    ("[space]\ndec = { min = -10.0, max = 0.0, points = 3 }", "space.dec.points: points need sampling = \"grid\""),
+    ("[space]\nha = { values = [] }", "space.ha.values must be a non-empty list"),
+    ("[space]\nha = { values = [1.0, \"x\"] }", "space.ha.values must be a number"),
+    ("[space]\nbacklash_width = -1.0", "space.backlash_width = -1.0 arcsec is outside"),
+    ("[space]\nposition_friction_amplitude_1 = { min = 0.0, max = 0.6 }\nposition_friction_amplitude_2 = 0.5",
+     "space.position_friction_amplitude_1: the amplitudes"),
+    ('sampling = "grid"\n[space]\ndec = { min = -10.0, max = 0.0 }', "sampling: \"grid\" needs at least one grid axis"),
+    ('sampling = "grid"\nn = 7\n[space]\ndec = { values = [-10.0, 0.0] }', "n = 7 is not a multiple of the grid size 2"),
+    ('sampling = "grid"\nn = 8\ndraws = 3\n[space]\ndec = { values = [-10.0, 0.0] }', "n = 8 disagrees with draws = 3"),
+    ("draws = 2", "draws applies to sampling = \"grid\" only"),
+    ("n = [", "not valid TOML"),
+])
+def test_spec_errors_name_the_key(tmp_path, text, key):
+    with pytest.raises(CampaignError) as exc:
+        _spec(text, tmp_path)
+    assert key in str(exc.value) and "c.toml" in str(exc.value)
+
+
+@pytest.mark.parametrize("text,key", [
+    ('config = "no_such_config"', "no_such_config: no such configuration; shipped ones are"),
+    ('config = "emps"', "config: emps is a linear axis"),
+    ("exposure = 1.0005", "exposure = 1.0005 s is not a whole number of controller periods"),
+    ("[space]\ncoulomb_scale = 3.0", "space.coulomb_scale / space.stiction_scale: scenario 0 has Fc"),
+])
+def test_plan_errors_name_the_key(tmp_path, text, key):
+    with pytest.raises(CampaignError) as exc:
+        make_plan(_spec(text, tmp_path))
+    assert key in str(exc.value)
+
+
+def test_overrides_are_checked_like_the_file():
+    spec = load_spec(CAMPAIGNS / "zenith_study.toml")
+    size = spec.grid_size()
+    assert with_overrides(spec, n=3 * size).draws == 3
+    with pytest.raises(CampaignError, match="not a multiple of the grid size"):
+        with_overrides(spec, n=size + 1)
+    with pytest.raises(CampaignError, match="chunk_size"):
+        with_overrides(spec, chunk_size=33)
+
+
+def test_a_config_path_is_relative_to_the_campaign_file(tmp_path):
+    from importlib import resources
+
+    (tmp_path / "sub").mkdir()
+    shipped = resources.files("jaxsim") / "configs" / "micado.toml"
+    (tmp_path / "sub" / "mine.toml").write_text(shipped.read_text(encoding="utf-8"), encoding="utf-8")
+    spec = _spec('config = "mine.toml"', tmp_path / "sub")
+    assert spec.config == str((tmp_path / "sub" / "mine.toml").resolve())
+    assert make_plan(spec).config.name == "micado"
+
+
+def test_sobol_design_is_seeded_in_range_and_a_prefix():
+    spec = load_spec()
+    small = with_overrides(spec, n=100)
+    a, b = sample_design(small), sample_design(small)
+    big = sample_design(with_overrides(spec, n=300))
+    other = sample_design(with_overrides(spec, n=100, seed=1))
+    for name, axis in ((a.name, a) for a in spec.space):
+        assert np.array_equal(a[name], b[name])  # same seed, same design
+        assert np.array_equal(a[name], big[name][:100])  # more scenarios keep the first ones
+        assert not np.array_equal(a[name], other[name])
+        assert axis.min <= a[name].min() and a[name].max() <= axis.max
+        assert a[name].std() > 0.2 * (axis.max - axis.min)  # spread over the range
+    for name in set(VARIABLES) - {a.name for a in spec.space}:
+        assert np.all(a[name] == VARIABLES[name].nominal)
+
+
+def test_grid_design_is_factorial_with_contiguous_draws(tmp_path):
+    spec = _spec('sampling = "grid"\ndraws = 3\n[space]\ndec = { min = -40.0, max = -20.0, points = 3 }\n'
+                 'friction_factor = { values = [1.0, 4.0] }\ncoulomb_scale = { min = 0.8, max = 1.2 }\n'
+                 'backlash_width = 5.0', tmp_path)
+    assert spec.n == 3 * 2 * 3
+    d = sample_design(spec)
+    assert list(d["dec"]) == [-40.0] * 6 + [-30.0] * 6 + [-20.0] * 6  # the first variable slowest
+    assert list(d["friction_factor"][:6]) == [1.0] * 3 + [4.0] * 3
+    assert len(set(d["coulomb_scale"])) == spec.n  # every draw its own
+    assert np.all(d["backlash_width"] == 5.0)
+    assert set(compiled_effects(spec)) == {"friction_scale", "backlash"}
+
+
+def test_value_lists_in_sobol_pick_every_value(tmp_path):
+    spec = _spec("n = 64\n[space]\nfriction_factor = { values = [1.0, 2.0, 4.0] }", tmp_path)
+    values, counts = np.unique(sample_design(spec)["friction_factor"], return_counts=True)
+    assert list(values) == [1.0, 2.0, 4.0] and counts.min() >= 18
+
+
+def test_zenith_distances_of_a_track_analytic_vs_dense(tmp_path):
+    spec = _spec("n = 256\npre_roll = 10.0\nexposure = 600.0\n[space]\ndec = { min = -35.0, max = -15.0 }\n"
+                 "ha = { min = -0.3, max = 0.3 }\npointing_error = { min = -5.0, max = 5.0 }\n"
+                 "start_delay = { min = 0.0, max = 30.0 }", tmp_path)
+    design = sample_design(spec)
+    zmin, zmax = track_zenith_distances(spec, design, 610.0)
+    dec = np.deg2rad(design["dec"]) + np.deg2rad(design["pointing_error"] / 3600)
+    h0 = design["ha"] * math.pi / 12 + OMEGA_EARTH * (design["start_delay"] - 10.0)
+    t = np.linspace(0.0, 610.0, 20001)
+    zd = np.rad2deg(np.asarray(zenith_distance(dec[:, None], h0[:, None] + OMEGA_EARTH * t)))
+    assert np.allclose(zmin, zd.min(axis=1), atol=1e-6) and np.allclose(zmax, zd.max(axis=1), atol=1e-6)
+    assert zmin.min() < 0.5  # some tracks pass near the zenith
+
+
+def test_plan_flags_zenith_and_altitude_before_simulating(tmp_path):
+    spec = _spec(f'sampling = "grid"\nmax_zenith_distance = 60.0\n[space]\n'
+                 f'dec = {{ values = [{LAT + 0.5}, -50.0, 60.0] }}\nha = -0.001', tmp_path)
+    plan = make_plan(spec)
+    assert list(plan.flags) == [FLAG_BITS["zenith_limit"], 0, FLAG_BITS["altitude_limit"]]
+    assert list(plan.simulate) == [False, True, False]
+    assert 0.45 < plan.min_zenith_distance[0] < 0.55
+    simulate = make_plan(dataclasses.replace(spec, on_zenith="simulate"))
+    assert list(simulate.simulate) == [True, True, False]
+
+
+def test_auto_chunk_size():
+    assert auto_chunk_size(256, 5000, devices=2, available=16 * 1024**3) == 512
+    assert auto_chunk_size(256, 100_000, devices=2, available=16 * 1024**3) == 4096
+    assert auto_chunk_size(256, 100_000, devices=2, available=64 * 1024**2) == 256  # little memory
+    assert auto_chunk_size(8, 24, devices=1, available=16 * 1024**3) == 8
+    assert auto_chunk_size(256, 100, devices=4, available=16 * 1024**3) == 256  # never more than n needs
+    for lanes, n, dev in ((8, 1000, 3), (256, 777, 2), (32, 104, 2)):
+        assert auto_chunk_size(lanes, n, devices=dev) % lanes == 0
+
+
+@pytest.mark.parametrize("n_pre,n_exp", [(10_000, 120_000), (1_000, 5_000), (0, 7_000), (1_234, 5_678), (300, 200)])
+def test_segments_cover_pre_roll_then_exposure(n_pre, n_exp):
+    segs = segments(n_pre, n_exp)
+    assert [s[0] for s in segs] == list(np.cumsum([0] + [s[1] for s in segs[:-1]]))
+    assert sum(s[1] for s in segs) == n_pre + n_exp and max(s[1] for s in segs) <= 10_000
+    restarts = [s[0] for s in segs if s[2]]
+    assert restarts == [n_pre]
+    if n_pre and math.gcd(n_pre, n_exp) >= 500:
+        assert len({s[1] for s in segs}) == 1  # one compiled length
+
+
+def test_resume_refuses_another_spec_and_fresh_runs_refuse_a_campaign(tmp_path):
+    spec = dataclasses.replace(with_overrides(load_spec(), n=64), lanes=8, chunk_size=16)
+    plan = make_plan(spec)
+    prepare_output(tmp_path, plan, spec, resume=False, log=print)
+    with pytest.raises(CampaignError, match="already holds a campaign"):
+        prepare_output(tmp_path, plan, spec, resume=False, log=print)
+    other = dataclasses.replace(spec, seed=5)
+    with pytest.raises(CampaignError, match="another spec.*seed: 0 there, 5 now"):
+        prepare_output(tmp_path, make_plan(other), other, resume=True, log=print)
+    same, done = prepare_output(tmp_path, plan, dataclasses.replace(spec, chunk_size=0), resume=True, log=print)
+    assert same.chunk_size == 16 and done == set()
+    with pytest.raises(CampaignError, match="no campaign to resume"):
+        prepare_output(tmp_path / "empty", plan, spec, resume=True, log=print)
+
+
+def test_cli_dask_options_parse_but_are_not_implemented(capsys, tmp_path):
+    assert main(["campaign", "--workers", "2", "--out", str(tmp_path / "a")]) == 2
+    assert "not implemented yet" in capsys.readouterr().err
+    assert main(["campaign", "--scheduler", "tcp://127.0.0.1:8786", "--out", str(tmp_path / "b")]) == 2
+    assert "not implemented yet" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["campaign", "--workers", "2", "--scheduler", "tcp://x:1"])
+    assert not (tmp_path / "a").exists()
+
+
+def test_cli_reports_spec_errors_as_user_errors(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[space]\ndec = { min = 1.0, max = 0.0 }\n", encoding="utf-8")
+    assert main(["campaign", str(bad), "--out", str(tmp_path / "o"), "--devices", "1"]) == 2
+    assert "space.dec: min (1.0) must be < max (0.0)" in capsys.readouterr().err
+    assert main(["campaign", "--resume", str(tmp_path / "nothing"), "--devices", "1"]) == 2
+    assert "no campaign to resume" in capsys.readouterr().err

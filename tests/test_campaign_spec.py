@@ -208,14 +208,17 @@ def test_resume_refuses_another_spec_and_fresh_runs_refuse_a_campaign(tmp_path):
         prepare_output(tmp_path / "empty", plan, spec, resume=True, log=print)
 
 
-def test_cli_dask_options_parse_but_are_not_implemented(capsys, tmp_path):
-    assert main(["campaign", "--workers", "2", "--out", str(tmp_path / "a")]) == 2
-    assert "not implemented yet" in capsys.readouterr().err
-    assert main(["campaign", "--scheduler", "tcp://127.0.0.1:8786", "--out", str(tmp_path / "b")]) == 2
-    assert "not implemented yet" in capsys.readouterr().err
+def test_cli_dask_options(capsys, tmp_path, monkeypatch):
+    """--workers and --scheduler exclude each other; an unreachable scheduler is a user error that
+    leaves no directory behind. (Runs on Dask: tests/test_campaign_scaleout.py.)"""
+    from jaxsim.campaign import distributed
+
+    monkeypatch.setattr(distributed, "SCHEDULER_TIMEOUT", "2s")
+    assert main(["campaign", "--n", "16", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "b")]) == 2
+    assert "cannot connect" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["campaign", "--workers", "2", "--scheduler", "tcp://x:1"])
-    assert not (tmp_path / "a").exists()
+    assert not (tmp_path / "b").exists()
 
 
 def test_cli_reports_spec_errors_as_user_errors(capsys, tmp_path):

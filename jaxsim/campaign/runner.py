@@ -33,7 +33,7 @@ import numpy as np
 from .. import ARCSEC
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
 from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenario_inputs
-from .spec import CampaignError, CampaignSpec
+from .spec import CampaignSpec
 
 TRACK_BLOCK = 1000  # ticks of the preset-track error evaluated at once
 SEGMENT_LONGEST = 10_000  # ticks per jitted call at most (progress granularity)
@@ -368,9 +368,11 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, quiet: bool = Fa
 
     from . import results
 
-    if workers is not None or scheduler is not None:
-        raise CampaignError("--workers / --scheduler (Dask) are not implemented yet (issue 4, item 6); "
-                            "run without them to use this process")
+    if workers is not None or scheduler is not None:  # the chunks on Dask (jaxsim/campaign/distributed.py)
+        from .distributed import run_campaign_distributed
+
+        return run_campaign_distributed(spec, out, resume=resume, quiet=quiet, log=log, workers=workers,
+                                        scheduler=scheduler)
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
     plan = make_plan(spec)

@@ -22,11 +22,21 @@ On CPU the chunk's blocks run on --devices host devices (XLA_FLAGS
 --xla_force_host_platform_device_count): XLA reads the flag when JAX starts, so `derot
 campaign` re-executes itself once with it set (flags already in XLA_FLAGS win).
 
+Pictures (jaxsim/campaign/plots.py, unless --no-pictures): DIR/heatmap.png (worst rms over
+declination x hour angle), cdf.png (rms and PtV against 2 and 6 arcsec), zenith.png,
+worst_traces.png (the --traces worst scenarios re-simulated with the trace recorded) and
+DIR/index.html showing them with the summary table.
+
+With --workers K the chunks run on a local Dask cluster (K worker processes, one thread
+each), with --scheduler ADDRESS on an existing one; this process writes every chunk file
+as its task completes, so --resume and the results are the same as in-process.
+
 Examples:
   derot campaign                                   # the default sky sweep into out/sky-sweep
   derot campaign campaigns/friction_study.toml --n 512 --out out/friction
   derot campaign --n 1000 --seed 3 --out out/sweep-1000
   derot campaign --resume out/sweep-1000           # after an interruption
+  derot campaign --n 2000 --workers 2 --out out/dask-2000
 """
 
 from __future__ import annotations
@@ -85,9 +95,15 @@ def add_arguments(p):
                         "1 leaves XLA_FLAGS alone); on a GPU the GPUs are used")
     scale = p.add_mutually_exclusive_group()
     scale.add_argument("--workers", type=_positive_int, metavar="K",
-                       help="run the chunks on a local Dask cluster of K workers (not implemented yet)")
+                       help="run the chunks on a local Dask cluster of K worker processes (one thread, one JAX "
+                            "device each; --devices is then unused); results identical to an in-process run")
     scale.add_argument("--scheduler", metavar="ADDRESS",
-                       help="run the chunks on an existing Dask distributed scheduler (not implemented yet)")
+                       help="run the chunks on the workers of an existing Dask distributed scheduler "
+                            "(e.g. tcp://host:8786; they must run the same derot)")
+    p.add_argument("--no-pictures", dest="pictures", action="store_false",
+                   help="do not write the pictures (heat map, CDF, worst traces) and index.html")
+    p.add_argument("--traces", type=_nonnegative_int, default=3, metavar="K",
+                   help="worst scenarios re-simulated for worst_traces.png (default 3, at most 5; 0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary lines")
 
 
@@ -123,10 +139,9 @@ def execute(args):
 
     from jaxsim.cli import UserError
 
-    if args.workers is not None or args.scheduler is not None:
-        raise UserError("--workers / --scheduler (Dask) are not implemented yet (issue 4, item 6); "
-                        "run without them to use this process")
-    _maybe_reexec(args.devices)
+    dask = args.workers is not None or args.scheduler is not None
+    if not dask:  # on Dask this process only writes the files; the workers get one device each
+        _maybe_reexec(args.devices)
 
     from jaxsim.campaign import CampaignError, load_spec, run_campaign, with_overrides
     from jaxsim.campaign.results import read_manifest
@@ -152,7 +167,11 @@ def execute(args):
             spec = load_spec(args.campaign)
         spec = with_overrides(spec, config=args.config, n=args.n, seed=args.seed, chunk_size=args.chunk_size)
         out = out or Path(args.out or Path("out") / spec.name)
-        return run_campaign(spec, out, resume=bool(args.resume), quiet=args.quiet, log=log), out
+        result = run_campaign(spec, out, resume=bool(args.resume), quiet=args.quiet, log=log, workers=args.workers,
+                              scheduler=args.scheduler)
+        if getattr(args, "pictures", True):
+            _pictures(result, out, spec, getattr(args, "traces", 3), log)
+        return result, out
     except CampaignError as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:
@@ -160,6 +179,20 @@ def execute(args):
             print(f"derot campaign: interrupted; finished chunks are kept: derot campaign --resume {out}",
                   file=sys.stderr)
         raise
+
+
+def _pictures(result, out, spec, traces: int, log) -> None:
+    """The pictures and index.html (jaxsim/campaign/plots.py); the results are written already, so a
+    failure here is reported, not raised."""
+    from jaxsim.campaign.plots import write_pictures
+
+    try:
+        paths = write_pictures(result.dataset, result.summary, out, traces=traces, spec=spec, log=log)
+    except Exception as exc:  # noqa: BLE001 - pictures must not lose a finished campaign
+        print(f"derot campaign: warning: the pictures failed ({type(exc).__name__}: {exc}); results.nc and "
+              "summary.json are written", file=sys.stderr)
+        return
+    log(f"pictures: {', '.join(p.name for p in paths)} in {out}")
 
 
 def run(args) -> int:

@@ -1,0 +1,234 @@
+"""Campaign benchmark (issue 4, item 7): the default sky sweep at full size, timed end to end.
+
+    python benchmarks/campaign_bench.py                     # 10 000 scenarios x (10 s pre-roll + 120 s)
+    python benchmarks/campaign_bench.py --n 1024 --exposure 20
+    python benchmarks/campaign_bench.py --json bench.json   # the figures as JSON too
+
+What it runs: `jaxsim.campaign.run_campaign` on the default sky sweep (micado; dec x ha x
+friction draws, Sobol; position-dependent friction and backlash compiled in) with `--n`
+scenarios of `--pre-roll` + `--exposure` seconds, in this fresh process, into a temporary
+directory (or `--out`): wall time from the start of the campaign to summary.json,
+compilation included (the first chunk holds it; the script prints the first chunk's
+time apart), and scenario-steps/s (simulated scenarios x ticks / wall; one step = one
+scenario advanced one 1 ms controller period).
+
+The vectorised numpy step, in the same run, for the ratio: `jaxsim.numpy_reference.
+run_vectorised` on the same micado configuration and tick (sensors, controller, 4 plant
+substeps; noise drawn by numpy), `--numpy-batch` scenarios x `--numpy-ticks` ticks (a small
+run: the full campaign would take hours), and its rate scaled to the campaign's steps.
+The numpy reference implements the base model only (no effects) and closed-form profiles,
+so it runs the sine-velocity profile without position friction or backlash: a cheaper tick
+than the campaign's, so the ratio is a lower bound of JAX's advantage.
+
+XLA: the script asks for `--devices` host devices (default: the CPU count) and the code
+generation flags of `derot bench` (jaxsim.bench.XLA_HOST_FLAGS) through XLA_FLAGS before JAX
+starts; flags already in XLA_FLAGS win. Called after JAX started (a test), it runs on the
+devices there are and says so. The machine may be shared: the load average before and
+after is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+TARGET_WALL_S = 300.0  # the issue: 10 000 scenarios x 120 s in <= 5 minutes on the 2-core machine
+FULL_STEPS = 10_000 * 130_000  # scenario-steps of the full campaign (10 s pre-roll + 120 s, 1 ms ticks)
+NUMPY_PROFILE = "sine-velocity"
+
+
+def _load() -> str:
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "unknown"
+
+
+def configure_xla(devices: int) -> str:
+    """Set XLA_FLAGS for `devices` host devices and derot bench's code generation, before JAX starts."""
+    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
+
+    from jaxsim.bench import host_device_flags
+
+    if xla_bridge.backends_are_initialized():
+        return f"JAX had started already: XLA_FLAGS left as they were ({os.environ.get('XLA_FLAGS', '') or 'unset'})"
+    os.environ["XLA_FLAGS"] = host_device_flags(devices) if devices > 1 else \
+        " ".join(f for f in host_device_flags(2).split() if "device_count" not in f)
+    return f"XLA_FLAGS={os.environ['XLA_FLAGS']}"
+
+
+def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int, seed: int):
+    import dataclasses
+
+    from jaxsim.campaign import load_spec
+    from jaxsim.campaign.spec import check_spec
+
+    spec = dataclasses.replace(load_spec(), name="campaign-bench", n=n, seed=seed, exposure=exposure,
+                               pre_roll=pre_roll, lanes=min(lanes, n), source="benchmarks/campaign_bench.py")
+    return check_spec(spec, "benchmarks/campaign_bench.py")
+
+
+def time_campaign(spec, out, quiet: bool) -> dict:
+    """Run the campaign; wall time (compilation included) and the steady rate without compilation:
+    from the later chunks, or (one chunk only) from running chunk 0 again, warm."""
+    import dataclasses
+
+    import xarray as xr
+
+    from jaxsim.campaign import run_campaign, run_chunk
+    from jaxsim.campaign.results import chunk_path
+    from jaxsim.campaign.runner import chunk_ids, n_chunks
+
+    t0 = time.perf_counter()
+    result = run_campaign(spec, out, quiet=quiet)
+    wall = time.perf_counter() - t0
+    s = result.summary
+    laid = dataclasses.replace(spec, chunk_size=s["chunks"]["size"])
+    chunk_wall = []
+    for i in range(n_chunks(laid)):
+        with xr.open_dataset(chunk_path(out, i), engine="netcdf4") as ds:
+            chunk_wall.append(float(ds.attrs["wall_s"]))
+    simulated = result.dataset["simulated"].values
+    per_chunk_sim = [int(simulated[chunk_ids(laid, i)].sum()) for i in range(len(chunk_wall))]
+    ticks = s["scenario_steps"] / max(s["n_simulated"], 1)
+    if len(chunk_wall) > 1 and sum(per_chunk_sim[1:]):
+        steady = sum(per_chunk_sim[1:]) * ticks / sum(chunk_wall[1:])
+        warm_first = per_chunk_sim[0] * ticks / steady
+        how = f"chunks 2..{len(chunk_wall)}"
+    else:
+        t1 = time.perf_counter()
+        run_chunk(laid, 0)
+        warm_first = time.perf_counter() - t1
+        steady = per_chunk_sim[0] * ticks / warm_first
+        how = "chunk 1 run again, warm"
+    steps = int(s["scenario_steps"])
+    return {"wall_s": wall, "scenario_steps": steps, "scenario_steps_per_s": steps / wall,
+            "steady_steps_per_s": steady, "steady_from": how,
+            "compile_s": max(chunk_wall[0] - warm_first, 0.0), "first_chunk_s": chunk_wall[0],
+            "n_scenarios": s["n_scenarios"], "n_simulated": s["n_simulated"], "n_flagged": s["n_flagged"],
+            "pass_fraction": s["pass_fraction"], "rms_arcsec": s["rms_arcsec"], "chunks": s["chunks"],
+            "devices": s["devices"]}
+
+
+def time_numpy(batch: int, ticks: int, repeat: int = 2) -> dict:
+    import numpy as np
+
+    from jaxsim import numpy_reference as nr
+    from jaxsim.config import load_config
+    from jaxsim.model import make_model
+    from jaxsim.profiles import profile_params
+
+    model, params = make_model(load_config("micado"))
+    consts = nr.prepare(model, params, np.float64)
+    base = {k: float(v) for k, v in profile_params(NUMPY_PROFILE).items()}
+    pp = {k: np.full(batch, v) for k, v in base.items()}
+    pp["velocity"] = base["velocity"] * np.linspace(0.2, 1.0, batch)
+    rng = np.random.default_rng(0)
+    best = float("inf")
+    finite = True
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = nr.run_vectorised(model, params, NUMPY_PROFILE, pp, ticks, batch=batch, rng=rng, consts=consts)
+        best = min(best, time.perf_counter() - t0)
+        finite &= bool(np.all(out["finite"]))
+    return {"batch": batch, "ticks": ticks, "best_s": best, "scenario_steps_per_s": batch * ticks / best,
+            "finite": finite, "profile": NUMPY_PROFILE, "model": "micado, no effects", "substeps": model.substeps}
+
+
+def gpu_notes() -> list[str]:
+    return [
+        "The hot path (jaxsim.simulate.run_ticks: plant, friction, effects, controller, field profile) is pure "
+        "jax.numpy under jit/vmap/lax.scan: no host callbacks, no numpy, no CPU-only primitives; it runs on a GPU "
+        "unchanged (float64).",
+        "Per block the host does set-up in numpy (design rows, noise keys) and reads the statistics back once; "
+        "progress syncs once per segment (10 s of simulated time): negligible next to the scan.",
+        "CPU-specific, outside the hot path: --xla_force_host_platform_device_count and XLA's CPU codegen flags "
+        "(ignored on a GPU; there the GPUs are the devices), and the automatic chunk size reads host memory "
+        "(runner.available_memory), not the GPU's.",
+        "What a GPU run needs: far more lanes per compiled call (lanes is part of the spec and of the results' "
+        "bits): a scan of 130 000 ticks costs kernel launches per tick whatever the width, so 256 lanes would "
+        "leave an H100 idle; lanes = 4096..10 000 (one block: the whole campaign) makes it one scan.",
+        "float64 stays (angles of order pi at arcsec accuracy): fine on H100/H200-class GPUs (full-rate FP64), "
+        "slow on consumer GPUs (FP64 at 1/32..1/64 rate).",
+    ]
+
+
+def format_report(r: dict) -> str:
+    c, npy = r["campaign"], r["numpy"]
+    lines = [
+        f"campaign-bench: {c['n_scenarios']} scenarios x ({r['pre_roll_s']:g} s pre-roll + {r['exposure_s']:g} s "
+        f"exposure) on micado, default sky sweep, {r['lanes']} lanes, chunks of {c['chunks']['size']}",
+        f"  {r['xla']}",
+        f"  devices: {', '.join(c['devices'])}",
+        f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} %",
+        f"  wall {c['wall_s']:.1f} s, compilation included (about {c['compile_s']:.1f} s of it: the first chunk's "
+        f"{c['first_chunk_s']:.1f} s less its share at the steady rate)",
+        f"  {c['scenario_steps']:.4g} scenario-steps / wall -> {c['scenario_steps_per_s']:.3g} scenario-steps/s; "
+        f"steady (no compilation, {c['steady_from']}): {c['steady_steps_per_s']:.3g} scenario-steps/s",
+        f"numpy vectorised step (same run): {npy['scenario_steps_per_s']:.3g} scenario-steps/s "
+        f"({npy['batch']} scenarios x {npy['ticks']} ticks in {npy['best_s']:.2f} s, best of 2; {npy['model']}, "
+        f"{npy['profile']} profile: a cheaper tick than the campaign's)",
+        f"  scaled to this campaign: {r['numpy_projected_s']:.4g} s ({r['numpy_projected_s'] / 3600:.2f} h); "
+        f"JAX / numpy = {r['ratio']:.1f}x (wall, compilation included), {r['ratio_steady']:.1f}x (steady)",
+        f"load average: {r['load_before']} before, {r['load_after']} after ({os.cpu_count()} CPUs; shared machine)",
+    ]
+    if r["full_size"]:
+        verdict = "MET" if c["wall_s"] <= TARGET_WALL_S else "MISSED"
+        lines.append(f"target: 10 000 scenarios x 120 s in <= {TARGET_WALL_S:.0f} s wall: {c['wall_s']:.0f} s -> {verdict}")
+    else:
+        lines.append(f"target (10 000 x 130 s in <= {TARGET_WALL_S:.0f} s): not run at full size; compilation + "
+                     f"the full campaign's steps at the steady rate: ~{r['projected_full_s']:.0f} s")
+    lines.append("GPU:")
+    lines += [f"  - {g}" for g in gpu_notes()]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="campaign_bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--n", type=int, default=10_000, help="scenarios (default 10000)")
+    p.add_argument("--exposure", type=float, default=120.0, help="exposure, s (default 120)")
+    p.add_argument("--pre-roll", type=float, default=10.0, help="pre-roll, s (default 10, the campaign's)")
+    p.add_argument("--lanes", type=int, default=256, help="lanes per compiled call (default 256; at most n)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--devices", type=int, default=os.cpu_count() or 1, help="CPU host devices (default: CPU count)")
+    p.add_argument("--numpy-batch", type=int, default=256, help="scenarios of the numpy run (default 256)")
+    p.add_argument("--numpy-ticks", type=int, default=300, help="ticks of the numpy run (default 300)")
+    p.add_argument("--out", help="campaign directory (default: a temporary one, removed)")
+    p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    if args.n < 1 or args.exposure <= 0 or args.pre_roll < 0 or args.numpy_batch < 1 or args.numpy_ticks < 1:
+        p.error("--n, --exposure, --numpy-batch and --numpy-ticks must be positive, --pre-roll >= 0")
+
+    load_before = _load()
+    xla = configure_xla(args.devices)
+    spec = campaign_spec(args.n, args.exposure, args.pre_roll, args.lanes, args.seed)
+    with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp:
+        out = args.out or os.path.join(tmp, "campaign")
+        campaign = time_campaign(spec, out, args.quiet)
+    numpy = time_numpy(args.numpy_batch, args.numpy_ticks)
+    report = {
+        "n": args.n, "exposure_s": args.exposure, "pre_roll_s": args.pre_roll, "lanes": spec.lanes, "xla": xla,
+        "campaign": campaign, "numpy": numpy,
+        "numpy_projected_s": campaign["scenario_steps"] / numpy["scenario_steps_per_s"],
+        "ratio": campaign["scenario_steps_per_s"] / numpy["scenario_steps_per_s"],
+        "ratio_steady": campaign["steady_steps_per_s"] / numpy["scenario_steps_per_s"],
+        "projected_full_s": campaign["compile_s"] + FULL_STEPS * campaign["n_simulated"] / campaign["n_scenarios"]
+        / campaign["steady_steps_per_s"],
+        "full_size": args.n >= 10_000 and args.exposure >= 120.0,
+        "target_wall_s": TARGET_WALL_S, "load_before": load_before, "load_after": _load(), "cpus": os.cpu_count(),
+    }
+    print(format_report(report))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(report, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

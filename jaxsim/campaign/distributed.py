@@ -1,0 +1,242 @@
+"""Scale-out: a campaign's chunks on a Dask distributed cluster (issue 4, item 6).
+
+    derot campaign --workers 2                 # a LocalCluster of 2 worker processes, here
+    derot campaign --scheduler tcp://host:8786 # the workers of an existing cluster
+
+Each chunk is one task, `chunk_task(spec, index)`: it calls the pure
+`runner.run_chunk(spec, index)` in the worker and returns the chunk's numpy arrays. The
+client (the `derot campaign` process) writes every chunk file itself, atomically, as the
+tasks complete (`distributed.as_completed`), then assembles results.nc and summary.json as
+an in-process run does. So resume works the same (a chunk is on disk whole or not at all;
+`--resume` computes only the missing ones, on the cluster or not), and the results are the
+same, bit for bit: a scenario's block of `lanes` scenarios is the compiled unit, whatever
+process, device or chunk it runs in (docs/campaigns.md, Determinism).
+
+Workers:
+
+- `--workers K`: `distributed.LocalCluster(n_workers=K, threads_per_worker=1,
+  processes=True)`. Dask starts worker processes with the "spawn" method (a fresh
+  interpreter: forking a process in which JAX runs deadlocks), and each imports JAX
+  on its first task (plan and compilation are cached per process: one compilation per
+  worker). Their environment: the client's, with XLA_FLAGS rewritten by
+  `worker_xla_flags` (one host device each: the worker is the unit of parallelism;
+  the client's code-generation flags kept, so the compiled program is the client's;
+  XLA's CPU thread pools at one thread) and one BLAS/OpenMP thread.
+- `--scheduler ADDRESS`: `distributed.Client(ADDRESS)`; the cluster's workers must run the
+  same derot (and JAX, XLA_FLAGS) as the client for identical results, and see the
+  configuration file if the campaign names one by path. The client compares the workers'
+  derot and JAX versions with its own and says so when they differ.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+import os
+import time
+import uuid
+from pathlib import Path
+
+from .spec import CampaignError, CampaignSpec
+
+TASK_PREFIX = "derot-chunk"
+SCHEDULER_TIMEOUT = "20s"  # to connect to --scheduler
+CHUNKS_PER_WORKER = 2  # automatic chunk size: at least this many chunks per worker, if n allows
+DEVICE_FLAG = "--xla_force_host_platform_device_count"
+# One worker = one single-threaded process. Flags that only limit threads; none changes the code.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+# XLA's own CPU thread pools down to one thread (a worker is one core's worth of work); neither
+# flag changes the compiled arithmetic (the Dask tests compare with an in-process run without them).
+WORKER_XLA_THREAD_FLAGS = ("--xla_cpu_multi_thread_eigen=false", "intra_op_parallelism_threads=1")
+
+
+def worker_xla_flags(client_flags: str | None = None) -> str:
+    """XLA_FLAGS for a worker: the client's (default: this process's) without its host-device count,
+    with XLA's CPU threads limited to one (unless the client's flags say otherwise)."""
+    flags = os.environ.get("XLA_FLAGS", "") if client_flags is None else client_flags
+    kept = [f for f in flags.split() if not f.startswith(DEVICE_FLAG)]
+    kept += [f for f in WORKER_XLA_THREAD_FLAGS if f.split("=")[0] not in flags]
+    return " ".join(kept)
+
+
+def worker_environment(client_flags: str | None = None) -> dict[str, str]:
+    env = dict(WORKER_ENV)
+    env["XLA_FLAGS"] = worker_xla_flags(client_flags)
+    return env
+
+
+@contextlib.contextmanager
+def _environment(updates: dict[str, str]):
+    """os.environ with `updates` for the duration (spawned worker processes inherit it)."""
+    saved = {k: os.environ.get(k) for k in updates}
+    os.environ.update(updates)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None, log=None):
+    """A distributed.Client: on a new LocalCluster of `workers` processes, or on `scheduler`."""
+    log = log or (lambda msg: None)
+    if (workers is None) == (scheduler is None):
+        raise CampaignError("give either --workers K or --scheduler ADDRESS")
+    try:
+        import dask
+        import distributed
+    except ImportError as exc:  # pragma: no cover - dask[distributed] is a dependency
+        raise CampaignError(f"--workers / --scheduler need dask[distributed]: {exc}") from None
+    if scheduler is not None:
+        try:
+            client = distributed.Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+        with client:
+            n = len(client.scheduler_info().get("workers", {}))
+            log(f"dask: connected to {scheduler} ({n} worker(s))")
+            yield client
+        return
+    if workers < 1:
+        raise CampaignError(f"--workers must be >= 1, got {workers}")
+    env = worker_environment()
+    t0 = time.perf_counter()
+    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}), _environment(env):
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, env=env, silence_logs=logging.ERROR)
+    try:
+        with distributed.Client(cluster) as client:
+            log(f"dask: LocalCluster of {workers} worker process(es), 1 thread each, started in "
+                f"{time.perf_counter() - t0:.1f} s ({cluster.scheduler_address})")
+            yield client
+    finally:
+        cluster.close()
+
+
+def n_workers(client) -> int:
+    return len(client.scheduler_info().get("workers", {}))
+
+
+def resolve_chunk_size(spec: CampaignSpec, workers: int) -> CampaignSpec:
+    """The automatic chunk size for single-device workers, small enough that every worker gets
+    CHUNKS_PER_WORKER chunks if n allows (results do not depend on it)."""
+    from .runner import auto_chunk_size
+
+    if spec.chunk_size > 0:
+        return spec
+    size = auto_chunk_size(spec.lanes, spec.n, devices=1)
+    blocks = -(-spec.n // spec.lanes)
+    per_chunk = max(1, blocks // max(1, workers * CHUNKS_PER_WORKER))
+    size = min(size, per_chunk * spec.lanes)
+    return dataclasses.replace(spec, chunk_size=max(spec.lanes, size))
+
+
+# ------------------------------------------------------------------------------------- the task
+
+def chunk_task(spec: CampaignSpec, index: int) -> tuple[int, dict, float]:
+    """What a worker runs: (index, run_chunk's arrays, wall seconds). Importable (not in __main__),
+    so the worker imports it once and its plan and compilation stay cached in the process."""
+    from .runner import run_chunk
+
+    t0 = time.perf_counter()
+    arrays = run_chunk(spec, index)
+    return index, arrays, time.perf_counter() - t0
+
+
+def worker_info() -> dict:
+    """derot / JAX versions and XLA_FLAGS of a worker (client.run)."""
+    import jax
+
+    from .results import version_info
+
+    return {"derot": version_info(), "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            "devices": [str(d) for d in jax.local_devices()]}
+
+
+def check_workers(client, log) -> None:
+    """Say when the workers run another derot or JAX than the client (their results may differ)."""
+    mine = worker_info()
+    try:
+        infos = client.run(worker_info)
+    except Exception as exc:  # noqa: BLE001 - the check is advisory
+        log(f"dask: could not ask the workers for their versions ({exc})")
+        return
+    for address, info in infos.items():
+        for key in ("derot", "jax"):
+            if info.get(key) != mine[key]:
+                log(f"dask: worker {address} runs {key} {info.get(key)}, this process {mine[key]}: results may "
+                    "differ from an in-process run")
+
+
+def run_chunks(client, spec: CampaignSpec, todo, log=None):
+    """Submit chunks `todo` of `spec` (chunk_size resolved) and yield (index, arrays, wall_s) as they
+    complete, in completion order. On an error or an interruption the outstanding tasks are cancelled
+    (chunks already yielded stay written)."""
+    import distributed
+
+    log = log or (lambda msg: None)
+    todo = list(todo)
+    if not todo:
+        return
+    tag = uuid.uuid4().hex[:8]
+    futures = [client.submit(chunk_task, spec, index, key=f"{TASK_PREFIX}-{spec.name}-{index:05d}-{tag}",
+                             pure=False, retries=1)
+               for index in todo]
+    try:
+        for future in distributed.as_completed(futures):
+            index, arrays, wall_s = future.result()
+            future.release()
+            yield index, arrays, wall_s
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)
+
+
+def run_campaign_distributed(spec: CampaignSpec, out, resume: bool = False, quiet: bool = False, log=None,
+                             workers: int | None = None, scheduler: str | None = None):
+    """`runner.run_campaign` with the chunks on Dask: the same directory, files and results."""
+    from tqdm import tqdm
+
+    from . import results
+    from .runner import CampaignResult, chunk_ids, make_plan, n_chunks
+
+    log = log or (lambda msg: None)
+    t0 = time.perf_counter()
+    plan = make_plan(spec)
+    with dask_client(workers, scheduler, log) as client:
+        if scheduler is not None:
+            check_workers(client, log)
+        k = n_workers(client) or 1
+        spec, done = results.prepare_output(out, plan, resolve_chunk_size(spec, k), resume, log)
+        plan = dataclasses.replace(plan, spec=spec)
+        todo = [i for i in range(n_chunks(spec)) if i not in done]
+        remaining = int(sum(len(chunk_ids(spec, i)) for i in todo))
+        log(f"campaign {spec.name}: {spec.n} scenarios on {plan.config.name}, {n_chunks(spec)} chunks of "
+            f"{spec.chunk_size} ({spec.lanes} lanes per compiled call) on {k} Dask worker(s); "
+            f"{len(done)} chunk(s) already done")
+        bar = tqdm(total=remaining, unit="scen", desc=spec.name, disable=quiet or not remaining, smoothing=0.1,
+                   bar_format="{l_bar}{bar}| {n:.0f}/{total} scenarios [{elapsed}<{remaining}, {rate_fmt}]{postfix}")
+        try:
+            for finished, (index, arrays, wall_s) in enumerate(run_chunks(client, spec, todo, log), 1):
+                results.write_chunk(out, plan, index, arrays, wall_s=wall_s)
+                bar.set_postfix_str(f"{finished}/{len(todo)} chunks")
+                bar.update(len(arrays["scenario"]))
+        finally:
+            bar.close()
+    dataset = results.assemble(out, plan)
+    summary = results.write_summary(out, plan, dataset, wall_s=time.perf_counter() - t0, computed=len(todo),
+                                    resumed=len(done))
+    # scenario_steps_per_s sums the chunks' times over the workers (a rate per worker); this one is the
+    # campaign's: its scenario-steps over its wall time, cluster start included.
+    summary["dask"] = {"workers": k, "scheduler": scheduler or "LocalCluster",
+                       "scenario_steps_per_s_wall": summary["scenario_steps"] / summary["wall_s"]}
+    results._write_json(Path(out) / results.SUMMARY, summary)
+    return CampaignResult(str(out), dataset, summary, len(todo), len(done))

@@ -1,0 +1,28 @@
+"""Smoke test of benchmarks/campaign_bench.py (a script, not a test): main(argv) on a tiny campaign."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "campaign_bench.py"
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("campaign_bench", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_campaign_bench_main_runs_small(tmp_path, capsys):
+    bench = _load()
+    out = tmp_path / "bench.json"
+    assert bench.main(["--n", "8", "--exposure", "1", "--quiet", "--numpy-batch", "8", "--numpy-ticks", "20",
+                       "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "scenario-steps/s" in text and "numpy vectorised step" in text and "load average" in text
+    report = json.loads(out.read_text(encoding="utf-8"))
+    c = report["campaign"]
+    assert c["n_scenarios"] == 8 and c["scenario_steps"] == c["n_simulated"] * 11_000
+    assert c["wall_s"] > 0 and c["scenario_steps_per_s"] > 0 and report["numpy"]["scenario_steps_per_s"] > 0
+    assert report["ratio"] > 0 and not report["full_size"] and report["lanes"] == 8

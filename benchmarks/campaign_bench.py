@@ -165,8 +165,11 @@ def format_report(r: dict) -> str:
         f"  {r['xla']}",
         f"  devices: {', '.join(c['devices'])}",
         f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} %",
-        f"  wall {c['wall_s']:.1f} s, compilation included (about {c['compile_s']:.1f} s of it: the first chunk's "
-        f"{c['first_chunk_s']:.1f} s less its share at the steady rate)",
+        f"  wall {c['wall_s']:.1f} s, compilation included ("
+        + (f"about {c['compile_s']:.1f} s of it: the first chunk's {c['first_chunk_s']:.1f} s less its share at the "
+           "steady rate)" if c["compile_s"] >= 1.0 else
+           f"the first chunk took {c['first_chunk_s']:.1f} s, no longer than the others: the load changed during the "
+           "run, compilation (~10 s) is not separable)"),
         f"  {c['scenario_steps']:.4g} scenario-steps / wall -> {c['scenario_steps_per_s']:.3g} scenario-steps/s; "
         f"steady (no compilation, {c['steady_from']}): {c['steady_steps_per_s']:.3g} scenario-steps/s",
         f"numpy vectorised step (same run): {npy['scenario_steps_per_s']:.3g} scenario-steps/s "

@@ -34,6 +34,8 @@ import json
 import os
 import sys
 
+from jaxsim.commands import nonnegative_int, positive_int  # noqa: F401
+
 NAME = "bench"
 HELP = "scenario-steps/s of the closed-loop simulation: JAX (float64, float32) vs plain numpy"
 
@@ -50,25 +52,15 @@ def _batches(text: str) -> list[int]:
     return values
 
 
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'")
-    return value
 
 
 def add_arguments(p):
     p.add_argument("--batches", type=_batches, default=[1, 100, 1000, 10_000], metavar="B1,B2,...",
                    help="comma-separated batch sizes (scenarios run together); default 1,100,1000,10000")
-    p.add_argument("--ticks", type=_positive_int, default=500,
+    p.add_argument("--ticks", type=positive_int, default=500,
                    help="controller ticks per timed JAX run (numpy runs at most this many, fewer if one run "
                         "would take longer than --seconds); default 500")
-    p.add_argument("--repeat", type=_positive_int, default=3,
+    p.add_argument("--repeat", type=positive_int, default=3,
                    help="timed runs per point after the warm-up; the best is reported; default 3")
     p.add_argument("--seconds", type=float, default=1.0,
                    help="target duration of one timed numpy run, s (sets its tick count); default 1")
@@ -80,9 +72,9 @@ def add_arguments(p):
                    help="benchmark the model without sensor noise (default: noise on, as shipped)")
     p.add_argument("--error-batch", type=int, default=1000,
                    help="scenarios of the float32-vs-float64 error run (0: skip it); default 1000")
-    p.add_argument("--error-ticks", type=_positive_int, default=2000,
+    p.add_argument("--error-ticks", type=positive_int, default=2000,
                    help="ticks of the float32-vs-float64 error run; default 2000 (2 s)")
-    p.add_argument("--devices", type=_positive_int, default=2,
+    p.add_argument("--devices", type=positive_int, default=2,
                    help="host devices to shard the JAX batch over (XLA_FLAGS, see above; 1: leave XLA_FLAGS "
                         "alone); default 2")
     p.add_argument("--json", action="store_true",

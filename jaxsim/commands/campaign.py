@@ -44,34 +44,16 @@ from __future__ import annotations
 import os
 import sys
 
+from jaxsim.commands import nonnegative_int, positive_int  # noqa: F401
+
 NAME = "campaign"
 HELP = "Monte-Carlo campaign over the sky and the friction: results.nc + summary.json"
 _REEXEC = "DEROT_CAMPAIGN_REEXEC"
 _DEVICE_FLAG = "--xla_force_host_platform_device_count"
 
 
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'")
-    return value
 
 
-def _nonnegative_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
-    return value
 
 
 def add_arguments(p):
@@ -79,22 +61,22 @@ def add_arguments(p):
                    help="campaign file (docs/campaigns.md; examples in campaigns/); default: the default sky sweep")
     p.add_argument("--config", metavar="NAME",
                    help="configuration name (derot config list) or TOML path, instead of the file's (default micado)")
-    p.add_argument("--n", type=_positive_int, metavar="N",
+    p.add_argument("--n", type=positive_int, metavar="N",
                    help="number of scenarios, instead of the file's (grid sampling: a multiple of the grid size)")
-    p.add_argument("--seed", type=_nonnegative_int, metavar="S",
+    p.add_argument("--seed", type=nonnegative_int, metavar="S",
                    help="seed of the Sobol design and of the sensor noise, instead of the file's (default 0)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: out/<campaign name>)")
     p.add_argument("--resume", nargs="?", const=True, default=False, metavar="DIR",
                    help="continue the interrupted campaign in DIR (or in --out) from its finished chunks; "
                         "refused if the campaign file or options give another spec")
-    p.add_argument("--chunk-size", type=_nonnegative_int, metavar="N",
+    p.add_argument("--chunk-size", type=nonnegative_int, metavar="N",
                    help="scenarios per chunk file, a multiple of the file's lanes (default 0: from the available "
                         "memory and devices); results do not depend on it")
-    p.add_argument("--devices", type=_positive_int, default=os.cpu_count() or 1, metavar="K",
+    p.add_argument("--devices", type=positive_int, default=os.cpu_count() or 1, metavar="K",
                    help="CPU host devices to run blocks on concurrently (default: the number of CPU cores; "
                         "1 leaves XLA_FLAGS alone); on a GPU the GPUs are used")
     scale = p.add_mutually_exclusive_group()
-    scale.add_argument("--workers", type=_positive_int, metavar="K",
+    scale.add_argument("--workers", type=positive_int, metavar="K",
                        help="run the chunks on a local Dask cluster of K worker processes (one thread, one JAX "
                             "device each; --devices is then unused); results identical to an in-process run")
     scale.add_argument("--scheduler", metavar="ADDRESS",
@@ -102,7 +84,7 @@ def add_arguments(p):
                             "(e.g. tcp://host:8786; they must run the same derot)")
     p.add_argument("--no-pictures", dest="pictures", action="store_false",
                    help="do not write the pictures (heat map, CDF, worst traces) and index.html")
-    p.add_argument("--traces", type=_nonnegative_int, default=3, metavar="K",
+    p.add_argument("--traces", type=nonnegative_int, default=3, metavar="K",
                    help="worst scenarios re-simulated for worst_traces.png (default 3, at most 5; 0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary lines")
 

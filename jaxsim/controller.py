@@ -39,8 +39,12 @@ def initial_controller_state(params: dict, ref: Reference) -> ControllerState:
     return ControllerState(zero, zero, zero, jnp.asarray(ref.omega, zero.dtype), zero)
 
 
-def controller_step(model, params: dict, cstate: ControllerState, meas: Measurement, ref: Reference, ratio):
-    """One controller period. Returns (new state, saturated motor torque command in N m)."""
+def controller_step(model, params: dict, cstate: ControllerState, meas: Measurement, ref: Reference, ratio,
+                    tau_extra=None):
+    """One controller period. Returns (new state, saturated motor torque command in N m).
+
+    `tau_extra` (N m at the motor shaft) is an external compensation torque added to the
+    torque command before saturation (None: none) — the action of a learned compensator (envs/)."""
     c = params["controller"]
     T = model.dt
     e = meas.position_error
@@ -56,6 +60,8 @@ def controller_step(model, params: dict, cstate: ControllerState, meas: Measurem
         bristle = BristleStep(params["compensator"], cstate.z_hat, ref.omega, T)
         torque = torque + bristle.mean_torque(ref.omega)
         z_hat = bristle.next_z(ref.omega)
+    if tau_extra is not None:
+        torque = torque + tau_extra * ratio
     limit = params["motor"]["torque_max"] * ratio
     saturated = jnp.abs(torque) >= limit
     pushing = jnp.sign(ev) == jnp.sign(torque)

@@ -96,6 +96,66 @@ def initial_carry(model, params: dict, profile: str, profile_p: dict) -> Carry:
     return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, initial_summary(dtype))
 
 
+def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, carry: Carry, k, noise,
+                     record: bool = True, tau_extra=None):
+    """One controller period of the closed loop: sensors -> controller -> `model.substeps` plant substeps.
+
+    `k` is the tick index (t = k dt), `noise` two standard normals (encoder, torque sensor;
+    ignored without `model.noise`), `integ` = `make_integrator(model, params)`, `tau_extra`
+    an external torque (N m, motor shaft) added to the command before saturation (a learned
+    compensator's action; None: none). Pure: returns (next carry, `Trace` row or None). The
+    building block of `run_ticks` and of the gymnasium environment (envs/)."""
+    theta_fn = PROFILES[profile][0]
+    dtype = jnp.result_type(params["load"]["inertia"])
+    mech = integ.mech
+    T = jnp.asarray(model.dt, dtype)
+    state, cstate, ref, acc = carry
+    t = jnp.asarray(k).astype(dtype) * T
+    meas = measure(model, params, integ, state, ref, t, noise)
+    cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio, tau_extra)
+    s = state
+    r0 = ref
+    friction = jnp.zeros((), dtype)
+    for j in range(model.substeps):
+        t0 = t + j * integ.h
+        r1 = evaluate(theta_fn, profile_p, t + (j + 1) * integ.h)
+        s, friction = plant_substep(model, params, integ, s, tau_cmd, t0, r0, r1)
+        r0 = r1
+    encoder_error = meas.position_error
+    bearing_error = -(dot(mech.b, state.dq))
+    instrument_error = -(dot(mech.gear, state.dq))
+    if record:
+        omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
+                       + (meas.motor_offset - cstate.motor_offset) / T)
+        out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
+                    meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
+                    ref.omega + dot(mech.b, state.dp), mech.ratio)
+    else:
+        out = None
+    acc_next = Summary(
+        n=acc.n + 1,
+        sum_error=acc.sum_error + encoder_error,
+        sum_error2=acc.sum_error2 + encoder_error**2,
+        max_error=jnp.maximum(acc.max_error, encoder_error),
+        min_error=jnp.minimum(acc.min_error, encoder_error),
+        max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
+        max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
+        finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
+        sum_instrument_error=acc.sum_instrument_error + instrument_error,
+        sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
+        max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
+        min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
+        max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + mech.b @ state.dp)),
+        n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
+    )
+    return Carry(s, cstate_next, r0, acc_next), out
+
+
+def tick_noise(model, key, k, dtype):
+    """The two standard normals of tick `k` (zeros without noise): the same numbers `run_ticks` draws."""
+    return _tick_noise(model, key, k, dtype)
+
+
 @partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
 def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Carry, first_tick, n_ticks: int,
               record: bool = True):
@@ -103,54 +163,12 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
 
     Returns (carry, Trace of the ticks or None). Chunked runs (progress bars,
     campaigns) call this repeatedly; the result equals one long call."""
-    theta_fn = PROFILES[profile][0]
     dtype = jnp.result_type(params["load"]["inertia"])
     integ = make_integrator(model, params)
-    mech = integ.mech
-    T = jnp.asarray(model.dt, dtype)
 
     def tick(carry, x):
         k, noise = x if model.noise else (x, _tick_noise(model, key, x, dtype))
-        state, cstate, ref, acc = carry
-        t = k.astype(dtype) * T
-        meas = measure(model, params, integ, state, ref, t, noise)
-        cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio)
-        s = state
-        r0 = ref
-        friction = jnp.zeros((), dtype)
-        for j in range(model.substeps):
-            t0 = t + j * integ.h
-            r1 = evaluate(theta_fn, profile_p, t + (j + 1) * integ.h)
-            s, friction = plant_substep(model, params, integ, s, tau_cmd, t0, r0, r1)
-            r0 = r1
-        encoder_error = meas.position_error
-        bearing_error = -(dot(mech.b, state.dq))
-        instrument_error = -(dot(mech.gear, state.dq))
-        if record:
-            omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
-                           + (meas.motor_offset - cstate.motor_offset) / T)
-            out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
-                        meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
-                        ref.omega + dot(mech.b, state.dp), mech.ratio)
-        else:
-            out = None
-        acc_next = Summary(
-            n=acc.n + 1,
-            sum_error=acc.sum_error + encoder_error,
-            sum_error2=acc.sum_error2 + encoder_error**2,
-            max_error=jnp.maximum(acc.max_error, encoder_error),
-            min_error=jnp.minimum(acc.min_error, encoder_error),
-            max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
-            max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
-            finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
-            sum_instrument_error=acc.sum_instrument_error + instrument_error,
-            sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
-            max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
-            min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
-            max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + mech.b @ state.dp)),
-            n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
-        )
-        return Carry(s, cstate_next, r0, acc_next), out
+        return closed_loop_tick(model, params, profile, profile_p, integ, carry, k, noise, record)
 
     ticks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
     if not model.noise:

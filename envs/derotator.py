@@ -1,0 +1,188 @@
+"""`Derotator-v0`: one exposure of the closed-loop MICADO derotator on a field-rotation track.
+
+    import gymnasium, envs
+    env = gymnasium.make("Derotator-v0")
+    obs, info = env.reset(seed=0)                       # a scenario drawn from the training set
+    obs, info = env.reset(options={"scenario": 17})     # or fixed: a plan row, and/or variables
+    obs, info = env.reset(options={"scenario": 17, "variables": {"dec": -40.0, "stiction_scale": 1.2}})
+
+## Description
+
+The classical cascaded controller (jaxsim.controller) tracks the preset field-rotation track of a
+scenario of the campaign scenario space (the default sky sweep: declination, hour angle, Coulomb /
+stiction scale, angle-dependent friction harmonics, mesh backlash, pointing error and start delay;
+jaxsim.campaign). On reset the loop runs alone from rest for `pre_roll` s (the start transient); the
+episode is the following `exposure` s, during which the agent adds a compensation torque to the
+classical torque command, before saturation. The plant stays float64 (jaxsim.simulate.closed_loop_tick);
+observations and actions are float32.
+
+## Decision rate
+
+One step = `ticks_per_step` controller periods (default 5 x 1 ms: 200 Hz decisions); the action is
+held over them. Default episode: 1 s pre-roll, then 5 s = 1000 steps (time limit registered as
+`max_episode_steps=1000`; the env also truncates when its exposure is over).
+
+## Action space
+
+`Box(-1, 1, (1,), float32)`: torque a x action_torque, N m at the motor shaft, with action_torque =
+Fs / N = nominal bearing stiction over the total gear ratio (micado: 1700 N m / 4432.8 = 0.3835 N m;
+the motor's limit is 2 N m).
+
+## Observation space
+
+`Box(low, high, (8,), float32)`, each quantity divided by its unit, clipped to +-10 (sin/cos in [-1, 1]):
+
+| # | quantity | unit (micado value) |
+|---|---|---|
+| 0 | position error theta_ref - band encoder | error_scale = 0.05 arcsec (2.42e-7 rad) |
+| 1 | velocity error omega_ref - motor-encoder velocity / N | Kp x error_scale = 4.85e-6 rad/s |
+| 2 | reference velocity omega_ref | Stribeck velocity vs = 6.15e-3 rad/s |
+| 3 | reference acceleration alpha_ref | 1e-7 rad/s^2 |
+| 4, 5 | sin, cos of the bearing angle (encoder; 0 at the track's start) | 1 |
+| 6 | motor-encoder velocity (motor shaft) | N vs = 27.3 rad/s |
+| 7 | classical torque command (command less the action's torque, motor shaft) | Fs / N = 0.3835 N m |
+
+All are taken at the last controller tick of the step.
+
+## Reward
+
+r = -(mean of e^2 over the step's ticks) / error_scale^2 - 0.01 a^2, e = theta_ref - band encoder
+(the requirement's error). The return over an episode divided by its length is
+-(rms / error_scale)^2 - 0.01 mean(a^2); -1e6 if the simulation goes non-finite.
+
+## Episode end
+
+Terminated: non-finite state or |e| > 3600 arcsec. Truncated: the exposure is over (and the
+registered TimeLimit).
+
+## Starting state, scenarios
+
+Each reset draws a plan row uniformly from the simulated scenarios (zenith / altitude limits
+respected) of the training set: the campaign spec (`campaign`, default the sky sweep) with seed
+`scenario_seed` (default 1; the held-out comparison uses seed 0) and `n_scenarios` (4096) rows.
+`options={"scenario": i}` fixes the row, `options={"variables": {...}}` overrides scenario
+variables (campaign units, jaxsim.campaign.spec.VARIABLES). `info` carries the scenario index and
+its design row; `info["error_rms_arcsec"]` (step) the rms of e over the step's ticks.
+
+## Rendering
+
+`render_mode="rgb_array"`: the encoder error of the episode so far against time (arcsec), with the
++-2 arcsec requirement lines, as an RGB array.
+
+## Version history
+
+- v0: initial version (issue 6).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from jaxsim import ARCSEC
+from jaxsim.rl import core
+from jaxsim.rl.scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
+
+EPISODE_STEPS = round(core.EXPOSURE / (core.TICKS_PER_STEP * 1e-3))  # 1000 (micado: 1 kHz)
+
+
+class DerotatorEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, campaign=None, scenario_seed: int = TRAIN_SEED,
+                 n_scenarios: int = TRAIN_SCENARIOS, ticks_per_step: int = core.TICKS_PER_STEP,
+                 pre_roll: float = core.PRE_ROLL, exposure: float = core.EXPOSURE,
+                 error_scale_arcsec: float = core.ERROR_SCALE_ARCSEC, action_penalty: float = core.ACTION_PENALTY,
+                 compensation: str = "none"):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.scenarios = ScenarioSet(training_spec(campaign, scenario_seed, n_scenarios, compensation))
+        self.env_spec = core.make_env_spec(self.scenarios.model, ticks_per_step, pre_roll, exposure)
+        self.scales = core.make_scales(self.env_spec, self.scenarios.constants.params, error_scale_arcsec,
+                                       action_penalty)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.observation_space = spaces.Box(core.OBS_LOW, core.OBS_HIGH, dtype=np.float32)
+        self._state = None
+        self._scenario = None
+        self._errors: list[float] = []
+
+    # -- gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        index, scenario, row = draw_scenario(self.scenarios, self.np_random, options)
+        self._scenario = scenario
+        self._state, obs = core.batched_reset(self.env_spec, self.scales, self.scenarios.constants, scenario)
+        obs = np.asarray(obs, np.float32)[0]
+        self._errors = []
+        self._info = {"scenario": index, "design": row}
+        return obs, dict(self._info)
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("reset() before step()")
+        a = np.asarray(action, np.float64).reshape(1)
+        self._state, obs, reward, terminated, e2 = core.batched_step(self.env_spec, self.scales,
+                                                                     self.scenarios.constants, self._scenario,
+                                                                     self._state, a)
+        obs, reward, terminated, e2, step = _get(obs, reward, terminated, e2, self._state.step)
+        rms = float(np.sqrt(e2[0])) / ARCSEC
+        self._errors.append(rms)
+        truncated = bool(step[0] >= self.env_spec.episode_steps)
+        info = {"scenario": self._info["scenario"], "error_rms_arcsec": rms}
+        return obs[0], float(reward[0]), bool(terminated[0]), truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return render_errors(np.asarray(self._errors), self.env_spec)
+
+
+def _get(*arrays):
+    import jax
+
+    return jax.device_get(arrays)
+
+
+def draw_scenario(scenarios: ScenarioSet, rng: np.random.Generator, options: dict | None):
+    """(plan row index, batched inputs of one scenario, its design row) for a reset."""
+    options = dict(options or {})
+    unknown = sorted(set(options) - {"scenario", "variables"})
+    if unknown:
+        raise ValueError(f"unknown reset option '{unknown[0]}' (known: scenario, variables)")
+    if options.get("scenario") is not None:
+        index = int(options["scenario"])
+        if index not in set(scenarios.ids.tolist()):
+            raise ValueError(f"scenario {index} is not a simulated row of the scenario set (0..{scenarios.plan.n - 1}, "
+                             "zenith/altitude-flagged rows excluded)")
+    else:
+        index = int(scenarios.ids[rng.integers(len(scenarios.ids))])
+    variables = options.get("variables") or {}
+    scenario = scenarios.inputs([index], variables)
+    row = {k: float(v[index]) for k, v in scenarios.plan.design.items()}
+    row.update({k: float(v) for k, v in variables.items()})
+    return index, scenario, row
+
+
+def render_errors(errors_arcsec: np.ndarray, env_spec) -> np.ndarray:
+    """RGB array (H, W, 3) uint8: per-step rms encoder error against time."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 3), dpi=80)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    t = np.arange(1, len(errors_arcsec) + 1) * env_spec.ticks_per_step * env_spec.model.dt
+    ax.plot(t, errors_arcsec, lw=1)
+    ax.axhline(2.0, color="r", ls="--", lw=0.8)
+    ax.set_xlabel("time in the exposure (s)")
+    ax.set_ylabel("step rms error (arcsec)")
+    if len(errors_arcsec) and np.all(errors_arcsec > 0):
+        ax.set_yscale("log")
+    fig.tight_layout()
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+__all__ = ["DerotatorEnv", "EPISODE_STEPS", "draw_scenario", "render_errors"]

@@ -1,0 +1,270 @@
+"""The pure, vmappable core of the derotator environment (envs/derotator.py is its stateful shell).
+
+One *episode* is one field-rotation track of the campaign scenario space (jaxsim.campaign): the
+classical closed loop (`simulate.closed_loop_tick`) tracks the preset track from rest for
+`pre_roll` s on its own (the start transient), then for `exposure` s the agent adds a
+compensation torque every `ticks_per_step` controller periods (zero-order hold in between).
+
+    spec = make_env_spec()                       # static: model, ticks per step, lengths
+    scales = make_scales(spec, plan.params)      # leaves: the physical units of obs / action / reward
+    state, obs = reset_scenario(spec, scales, const, scenario)
+    state, obs, reward, terminated, error_ms = env_step(spec, scales, const, scenario, state, action)
+
+Every function takes one scenario; `batched_reset` / `batched_step` are `jax.vmap` of them over
+scenarios with the constants shared, jitted once per shape. Units (docs/rl.md):
+
+- action a in [-1, 1] -> torque a * scales.action_torque (N m at the motor shaft), added to the
+  classical torque command before saturation (`tau_extra` of closed_loop_tick);
+- observation: OBSERVATION below, each quantity divided by its scale, clipped to +-OBS_BOUND;
+- reward of a step: -(mean over its ticks of e^2) / error_scale^2 - action_penalty a^2,
+  e = theta_ref - band encoder reading (the requirement's error).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import ARCSEC
+
+# name, unit, meaning: the columns of the observation vector, in this order
+OBSERVATION: tuple[tuple[str, str, str], ...] = (
+    ("position_error", "error_scale (rad)", "theta_ref - band encoder reading at the last tick of the step"),
+    ("velocity_error", "velocity_scale (rad/s)", "omega_ref - motor-encoder velocity / N (bearing-referred)"),
+    ("omega_ref", "omega_scale (rad/s)", "reference (preset-track) bearing velocity"),
+    ("alpha_ref", "alpha_scale (rad/s^2)", "reference bearing acceleration"),
+    ("sin_theta", "1", "sin of the bearing angle (encoder reading; 0 at the start of the track)"),
+    ("cos_theta", "1", "cos of the bearing angle"),
+    ("motor_velocity", "motor_velocity_scale (rad/s)", "motor-encoder velocity (backward difference), motor shaft"),
+    ("classical_torque", "torque_scale (N m)", "motor torque command less the action's torque (the classical "
+                                               "controller's part), motor shaft"),
+)
+OBS_BOUND = 10.0  # scaled quantities are clipped to +-OBS_BOUND (sin/cos lie in [-1, 1])
+OBS_LOW = np.array([-OBS_BOUND] * 4 + [-1.0, -1.0] + [-OBS_BOUND] * 2, np.float32)
+OBS_HIGH = -OBS_LOW
+RUNAWAY_ARCSEC = 3600.0  # |e| beyond this (1 deg), or a non-finite state, terminates the episode
+
+# Defaults (docs/rl.md explains each choice)
+TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
+PRE_ROLL = 1.0  # s, classical loop alone from rest before the episode's first observation
+EXPOSURE = 5.0  # s, the episode (1000 steps of 5 ms)
+ERROR_SCALE_ARCSEC = 0.05  # reward and position-error unit (5x the 0.01 arcsec sensor-noise floor)
+ACTION_PENALTY = 0.01  # weight of a^2 in the reward
+ALPHA_SCALE = 1e-7  # rad/s^2: the sky sweep's largest field-rotation acceleration is ~7.5e-8 (measured, docs/rl.md)
+
+
+class EnvSpec(NamedTuple):
+    """Static structure of the environment (hashable: the jit key)."""
+
+    model: Any  # jaxsim.model.Model
+    ticks_per_step: int
+    pre_roll_ticks: int
+    episode_steps: int
+    profile: str = "field"
+
+
+class Scales(NamedTuple):
+    """Physical units of the action, the observation and the reward (array leaves)."""
+
+    action_torque: jnp.ndarray  # N m at the motor shaft per unit action
+    error: jnp.ndarray  # rad
+    velocity: jnp.ndarray  # rad/s (bearing)
+    omega: jnp.ndarray  # rad/s (bearing)
+    alpha: jnp.ndarray  # rad/s^2 (bearing)
+    motor_velocity: jnp.ndarray  # rad/s (motor shaft)
+    torque: jnp.ndarray  # N m (motor shaft)
+    action_penalty: jnp.ndarray  # 1
+
+
+class Row(NamedTuple):
+    """What the last tick of a step shows the observation (from `simulate.Trace`)."""
+
+    encoder_error: jnp.ndarray  # rad
+    omega_ref: jnp.ndarray  # rad/s
+    alpha_ref: jnp.ndarray  # rad/s^2
+    theta_ref: jnp.ndarray  # rad
+    omega_motor: jnp.ndarray  # rad/s, motor shaft
+    tau_classical: jnp.ndarray  # N m, motor shaft
+
+
+class EnvState(NamedTuple):
+    carry: Any  # jaxsim.simulate.Carry
+    tick: jnp.ndarray  # int32, index of the next controller tick
+    step: jnp.ndarray  # int32, env steps done in this episode
+    row: Row
+
+
+class Scenario(NamedTuple):
+    """One scenario's inputs (leaves may carry a leading batch axis)."""
+
+    varying: dict  # the parameters that vary over the scenario space (campaign.scenarios.scenario_inputs)
+    profile_varying: dict  # dec, ha of the preset track, rad
+    key: jnp.ndarray  # sensor-noise PRNG key
+
+
+class Constants(NamedTuple):
+    """Shared by every scenario: the nominal parameter tree and the profile's constant parameters."""
+
+    params: dict
+    profile: dict
+
+
+def make_env_spec(model, ticks_per_step: int = TICKS_PER_STEP, pre_roll: float = PRE_ROLL,
+                  exposure: float = EXPOSURE) -> EnvSpec:
+    """Static spec; pre_roll and exposure in s (whole numbers of env steps / controller periods)."""
+    if ticks_per_step < 1:
+        raise ValueError(f"ticks_per_step must be >= 1, got {ticks_per_step}")
+    pre = round(pre_roll / model.dt)
+    if pre < 1 or abs(pre * model.dt - pre_roll) > 1e-9:
+        raise ValueError(f"pre_roll = {pre_roll} s must be a positive whole number of controller periods ({model.dt} s)")
+    step_s = ticks_per_step * model.dt
+    steps = round(exposure / step_s)
+    if steps < 1 or abs(steps * step_s - exposure) > 1e-9:
+        raise ValueError(f"exposure = {exposure} s must be a positive whole number of env steps ({step_s:g} s)")
+    return EnvSpec(model, int(ticks_per_step), int(pre), int(steps))
+
+
+def make_scales(spec: EnvSpec, params: dict, error_scale_arcsec: float = ERROR_SCALE_ARCSEC,
+                action_penalty: float = ACTION_PENALTY) -> Scales:
+    """The units, from the nominal configuration (docs/rl.md):
+
+    action_torque = Fs / N (nominal bearing stiction referred to the motor: 1700 / 4433 = 0.383 N m on micado);
+    error = error_scale_arcsec; velocity = Kp x error (the velocity command of one error unit);
+    omega = Stribeck velocity vs; alpha = ALPHA_SCALE; motor_velocity = N vs; torque = Fs / N."""
+    from ..mechanics import build_mechanics
+
+    ratio = build_mechanics(spec.model.structure, params).ratio
+    f = params["friction"]
+    err = jnp.asarray(error_scale_arcsec * ARCSEC)
+    return Scales(
+        action_torque=f["stiction"] / ratio,
+        error=err,
+        velocity=params["controller"]["position_gain"] * err,
+        omega=f["stribeck_velocity"],
+        alpha=jnp.asarray(ALPHA_SCALE),
+        motor_velocity=ratio * f["stribeck_velocity"],
+        torque=f["stiction"] / ratio,
+        action_penalty=jnp.asarray(action_penalty),
+    )
+
+
+def merge(const: dict, varying: dict) -> dict:
+    """The nominal tree with the scenario's varying leaves put in."""
+    out = dict(const)
+    for k, v in varying.items():
+        out[k] = merge(const[k], v) if isinstance(v, dict) else v
+    return out
+
+
+def scenario_params(const: Constants, scenario: Scenario) -> tuple[dict, dict]:
+    return merge(const.params, scenario.varying), {**const.profile, **scenario.profile_varying}
+
+
+def observe(scales: Scales, ratio, row: Row) -> jnp.ndarray:
+    """The scaled observation (float64, clipped, non-finite -> bound) of one row."""
+    theta = row.theta_ref - row.encoder_error
+    x = jnp.stack([
+        row.encoder_error / scales.error,
+        (row.omega_ref - row.omega_motor / ratio) / scales.velocity,
+        row.omega_ref / scales.omega,
+        row.alpha_ref / scales.alpha,
+        jnp.sin(theta),
+        jnp.cos(theta),
+        row.omega_motor / scales.motor_velocity,
+        row.tau_classical / scales.torque,
+    ])
+    x = jnp.nan_to_num(x, nan=OBS_BOUND, posinf=OBS_BOUND, neginf=-OBS_BOUND)
+    return jnp.clip(x, jnp.asarray(OBS_LOW, x.dtype), jnp.asarray(OBS_HIGH, x.dtype))
+
+
+def reward(scales: Scales, mean_error2, action) -> jnp.ndarray:
+    """-(mean e^2 over the step's ticks) / error_scale^2 - action_penalty a^2 (non-finite: -1e6)."""
+    r = -mean_error2 / scales.error**2 - scales.action_penalty * action**2
+    return jnp.where(jnp.isfinite(r), r, -1e6)
+
+
+def advance(spec: EnvSpec, params: dict, profile_p: dict, integ, key, carry, first_tick, tau, n_ticks: int):
+    """`n_ticks` closed-loop ticks from `carry` with the external torque `tau` (N m, motor shaft) held.
+
+    Returns (carry, last Row, sum of e^2 over the ticks in rad^2). The sensor noise of tick k is
+    `tick_noise(model, key, k)`: the numbers `run_ticks` and the campaigns draw."""
+    from ..simulate import closed_loop_tick, tick_noise
+
+    model = spec.model
+    dtype = jnp.result_type(params["load"]["inertia"])
+    ks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
+    noise = jax.vmap(lambda k: tick_noise(model, key, k, dtype))(ks)
+    tau = jnp.asarray(tau, dtype)
+
+    def body(c, x):
+        carry, _, s2 = c
+        k, nz = x
+        carry, out = closed_loop_tick(model, params, spec.profile, profile_p, integ, carry, k, nz, True, tau)
+        row = Row(out.encoder_error, out.omega_ref, out.alpha_ref, out.theta_ref, out.omega_motor,
+                  out.tau_command - tau)
+        return (carry, row, s2 + out.encoder_error**2), None
+
+    zero = jnp.zeros((), dtype)
+    row0 = Row(zero, zero, zero, zero, zero, zero)
+    (carry, row, s2), _ = jax.lax.scan(body, (carry, row0, zero), (ks, noise))
+    return carry, row, s2
+
+
+def reset_scenario(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario):
+    """From rest on the track: the classical loop alone for the pre-roll. Returns (state, observation)."""
+    from ..plant import make_integrator
+    from ..simulate import initial_carry
+
+    params, pp = scenario_params(const, scenario)
+    integ = make_integrator(spec.model, params)
+    carry = initial_carry(spec.model, params, spec.profile, pp)
+    carry, row, _ = advance(spec, params, pp, integ, scenario.key, carry, 0, 0.0, spec.pre_roll_ticks)
+    state = EnvState(carry, jnp.asarray(spec.pre_roll_ticks, jnp.int32), jnp.zeros((), jnp.int32), row)
+    return state, observe(scales, integ.mech.ratio, row)
+
+
+def env_step(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario, state: EnvState, action):
+    """One env step: `ticks_per_step` ticks with the action's torque held.
+
+    Returns (state, observation, reward, terminated, mean e^2 over the step's ticks in rad^2)."""
+    from ..plant import make_integrator
+
+    params, pp = scenario_params(const, scenario)
+    integ = make_integrator(spec.model, params)
+    a = jnp.clip(jnp.asarray(action, jnp.result_type(params["load"]["inertia"])).reshape(()), -1.0, 1.0)
+    carry, row, s2 = advance(spec, params, pp, integ, scenario.key, state.carry, state.tick, a * scales.action_torque,
+                             spec.ticks_per_step)
+    mean_e2 = s2 / spec.ticks_per_step
+    state = EnvState(carry, state.tick + spec.ticks_per_step, state.step + 1, row)
+    finite = jnp.isfinite(mean_e2) & jnp.all(jnp.isfinite(carry.plant.dq))
+    terminated = ~finite | (jnp.abs(row.encoder_error) > RUNAWAY_ARCSEC * ARCSEC)
+    return state, observe(scales, integ.mech.ratio, row), reward(scales, mean_e2, a), terminated, mean_e2
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def batched_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario):
+    """reset_scenario over a leading scenario axis (constants shared)."""
+    return jax.vmap(lambda s: reset_scenario(spec, scales, const, s))(scenarios)
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def batched_step(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, actions):
+    """env_step over a leading scenario axis; observations and rewards come back float32 / float64."""
+    st, obs, r, term, e2 = jax.vmap(lambda s, x, a: env_step(spec, scales, const, s, x, a))(scenarios, states, actions)
+    return st, obs.astype(jnp.float32), r, term, e2
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def select_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, mask):
+    """Lanes where `mask` is True restart (pre-roll) on `scenarios`; the others keep `states`."""
+    fresh, obs = jax.vmap(lambda s: reset_scenario(spec, scales, const, s))(scenarios)
+
+    def pick(new, old):
+        m = mask.reshape(mask.shape + (1,) * (new.ndim - 1))
+        return jnp.where(m, new, old)
+
+    return jax.tree_util.tree_map(pick, fresh, states), obs.astype(jnp.float32)

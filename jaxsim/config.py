@@ -16,6 +16,17 @@ Optional sections change the *structure* of the model (its number of degrees of
 freedom): without `transmission` the motor drives the load directly and rigidly;
 without `support` the bearing outer ring is the ground; `cold_structure` adds the
 MICADO cryostat cold structure on its own spring.
+
+Physical effects (jaxsim.effects) may be part of a configuration, one table per
+effect, each parameter with its unit (the effect's, `derot effects`; on a linear
+axis rad reads m and N m reads N) and source; `make_model` compiles them in::
+
+    [effects.friction_asymmetry]
+    viscous = { value = -0.18, unit = "1", source = "derot fit on emps_estimation.csv" }
+    [effects.position_friction]
+    coulomb_cos = { value = [0.1, 0.0, 0.0, 0.05], unit = "1", source = "estimate" }
+
+A configuration without an [effects] table is what it always was.
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ from typing import Any
 __all__ = [
     "ConfigError",
     "Config",
+    "EffectEntry",
     "Key",
     "SCHEMA",
     "list_configs",
@@ -129,6 +141,16 @@ class Entry:
 
 
 @dataclasses.dataclass(frozen=True)
+class EffectEntry:
+    value: float | tuple[float, ...]
+    unit: str
+    source: str
+
+
+LINEAR_EFFECT_UNITS = {"rad": "m", "N m": "N"}
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     """A validated configuration: sections of `Entry`, plus where it came from."""
 
@@ -137,6 +159,12 @@ class Config:
     axis: str  # "rotary" | "linear"
     sections: dict[str, dict[str, Entry]]
     path: str
+    effects: dict[str, dict[str, EffectEntry]] = dataclasses.field(default_factory=dict)
+
+    def effect_overrides(self) -> dict[str, dict]:
+        """{effect: {parameter: value}} of the [effects.*] tables, for `make_model`."""
+        return {name: {k: (list(e.value) if isinstance(e.value, tuple) else e.value) for k, e in entries.items()}
+                for name, entries in self.effects.items()}
 
     def has(self, section: str) -> bool:
         return section in self.sections
@@ -211,6 +239,8 @@ def parse_config(text: str, origin: str) -> Config:
         if where and 1 <= int(where.group(1)) <= len(lines):
             quoted = f"; line {where.group(1)}: {lines[int(where.group(1)) - 1].strip()[:120]}"
         raise ConfigError(f"{origin}: not valid TOML: {exc}{quoted}") from None
+    raw = dict(raw)
+    raw_effects = raw.pop("effects", {})
     for key, value in raw.items():
         if key in SCHEMA and not isinstance(value, dict):
             raise ConfigError(f"{origin}: '{key}' must be a table [{key}] of {{ value, unit, source }} entries")
@@ -266,5 +296,61 @@ def parse_config(text: str, origin: str) -> Config:
     fr = sections["friction"]
     if fr["stiction"].value < fr["coulomb"].value:
         raise ConfigError(f"{origin}: friction.stiction: must be >= friction.coulomb (Fs >= Fc)")
+    effects = _parse_effects(raw_effects, origin, axis, sections)
     return Config(name=name, description=raw.get("description", ""), axis=axis,
-                  sections=sections, path=origin)
+                  sections=sections, path=origin, effects=effects)
+
+
+def _parse_effects(raw_effects: Any, origin: str, axis: str, sections: dict) -> dict[str, dict[str, EffectEntry]]:
+    """The [effects.NAME] tables: known effects and parameters, numbers (or lists) with unit and source."""
+    from .effects import REGISTRY
+
+    if not isinstance(raw_effects, dict):
+        raise ConfigError(f"{origin}: 'effects' must be tables [effects.NAME]")
+    out: dict[str, dict[str, EffectEntry]] = {}
+    for name, table in raw_effects.items():
+        if name not in REGISTRY:
+            raise ConfigError(f"{origin}: [effects.{name}]: unknown effect (registered: {', '.join(sorted(REGISTRY))})")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{origin}: [effects.{name}] must be a table of {{ value, unit, source }} entries")
+        effect = REGISTRY[name]
+        entries = {}
+        for key, item in table.items():
+            where = f"{origin}: effects.{name}.{key}"
+            if key not in effect.parameters:
+                raise ConfigError(f"{where}: unknown parameter (known: {', '.join(effect.parameters)})")
+            if not isinstance(item, dict) or set(item) != {"value", "unit", "source"}:
+                raise ConfigError(f"{where}: expected {{ value = ..., unit = \"...\", source = \"...\" }}")
+            value = item["value"]
+            if isinstance(value, list):
+                if not value or not all(_is_number(v) for v in value):
+                    raise ConfigError(f"{where}: value must be a number or a non-empty list of numbers")
+                if not all(math.isfinite(v) for v in value):
+                    raise ConfigError(f"{where}: values must be finite")
+                value = tuple(float(v) for v in value)
+            elif _is_number(value):
+                if not math.isfinite(value):
+                    raise ConfigError(f"{where}: value {value!r} is not finite")
+                value = float(value)
+            else:
+                raise ConfigError(f"{where}: value must be a number or a list of numbers, got {value!r}")
+            unit = effect.parameters[key].unit
+            expected = LINEAR_EFFECT_UNITS.get(unit, unit) if axis == "linear" else unit
+            if item["unit"] != expected:
+                raise ConfigError(f"{where}: unit '{item['unit']}' but this parameter is in '{expected}'")
+            if not str(item["source"]).strip():
+                raise ConfigError(f"{where}: empty source")
+            entries[key] = EffectEntry(value, item["unit"], str(item["source"]))
+        out[name] = entries
+    if out:
+        from .mechanics import Structure
+        from .model import EffectError, effect_params
+
+        structure = Structure("transmission" in sections, "support" in sections, "cold_structure" in sections)
+        for name, entries in out.items():
+            overrides = {k: (list(e.value) if isinstance(e.value, tuple) else e.value) for k, e in entries.items()}
+            try:
+                effect_params(name, overrides, structure)
+            except EffectError as exc:
+                raise ConfigError(f"{origin}: [effects.{name}]: {exc}") from None
+    return out

@@ -66,7 +66,10 @@ def effect_params(name: str, overrides: dict | None = None, structure: Structure
 
 def make_model(config: Config, effects: dict[str, dict] | None = None, compensation: str = "none",
                noise: bool = True, substeps: int | None = None) -> tuple[Model, dict]:
-    """Static model and parameter pytree from a validated configuration."""
+    """Static model and parameter pytree from a validated configuration.
+
+    `effects` maps effect name -> parameter overrides; it is merged over the
+    configuration's own [effects.*] tables (an effect in both: its parameters updated)."""
     if compensation not in COMPENSATIONS:
         raise ValueError(f"compensation must be one of {COMPENSATIONS}, got {compensation!r}")
     structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))
@@ -76,7 +79,11 @@ def make_model(config: Config, effects: dict[str, dict] | None = None, compensat
     controller["feedforward_inertia"] = bearing_referred_inertia(structure, params)
     params["controller"] = controller
     params["compensator"] = dict(params["friction"])  # nominal model, unchanged by perturbations
-    effects = effects or {}
+    # The configuration's [effects.*] tables first; `effects` adds effects and overrides their parameters.
+    merged = {name: dict(ov) for name, ov in getattr(config, "effect_overrides", dict)().items()}
+    for name, ov in (effects or {}).items():
+        merged.setdefault(name, {}).update(ov or {})
+    effects = merged
     params["effects"] = {name: effect_params(name, ov, structure) for name, ov in effects.items()}
     model = Model(
         name=config.name,

@@ -1,0 +1,17 @@
+"""Model against measurement: see where the model fails, find the missing effect, fit it.
+
+- `signals`: the IDIM-LS preparation (zero-phase Butterworth, central differences,
+  parallel decimation), noise floors and effective sample counts;
+- `channels`: the torque and kinematic replays through the JAX model;
+- `tracking`: the closed-loop replay of a run's reference;
+- `views`: residual against time, angle, velocity, direction, reversals; spectra; worst segments;
+- `candidates`, `fitting`: effects as fit candidates, Levenberg-Marquardt through the replay, BIC;
+- `workflow`: `Analysis` (compare, diagnose, fit); `configio`: the fitted configuration;
+- `demo`: test-stand runs with hidden effects (`derot demo-data`); `plots`: the figures.
+
+Tutorial: docs/diagnosis.md.
+"""
+
+from .workflow import Analysis
+
+__all__ = ["Analysis"]

@@ -1,0 +1,275 @@
+"""Replaying measured motion through the model: the torque and kinematic channels.
+
+A run's columns allow up to three views of the model (the tracking view lives in
+`jaxsim.diagnosis.tracking`):
+
+torque (N m at the motor shaft; N on a linear axis) -- needs `tau_motor`.
+    The measured motion in, the motor torque it takes out (inverse dynamics), the
+    LuGre bristle state integrated along the measured bearing velocity (seed 6.4)
+    with the exact bristle update of `jaxsim.friction.BristleStep`, the friction
+    levels passed through every effect's `friction_levels` hook and the effects'
+    `force` hooks added. With a motor encoder the motor + Harmonic Drive body E1
+    moves as the encoder says and the mesh carries the rest:
+        tau = [J_E1 th_E1'' + d_E1 th_E1' - f_E1 + (T_f + J_E2 a - f_GC) / N2] / N1
+    without one (or without a transmission) the drive is rigid:
+        tau = (r'Mr a + r'Dr v + T_f - r.f) / N
+    (1 DOF linear EMPS: M q'' + friction, the published IDIM model).
+
+kinematic (rad at the bearing; m) -- needs `theta_motor`, `tau_motor` and a transmission.
+    Motor angle against bearing angle: theta_motor / N - theta, predicted from the
+    compliance carrying the measured torque,
+        k_HD d = n1 tau - J_E1 th_E1'' - d_E1 th_E1' + f_E1      (mesh twist d, HD output)
+        T_f    = N2 k_HD d + f_GC - J_E2 a                        (torque through the bearing)
+        pred   = T_f / k_S + d / N2 - e(theta)
+    with the support twist T_f/k_S (quasi-static: the support mode is far above the
+    band), the effects' forces (a force that depends on the twist, as backlash's dead
+    zone, is solved by fixed-point iteration) and the band-encoder error hooks. The
+    zero of the motor encoder against the band encoder is unknown, so a constant per
+    run is removed. Backlash and encoder errors show only here.
+
+Residuals are measured minus predicted, decimated (`jaxsim.diagnosis.signals`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsim.effects import REGISTRY, EffectContext
+from jaxsim.friction import BristleStep, stribeck_level
+from jaxsim.mechanics import build_mechanics
+
+from .signals import Prepared, decimate, edge_samples, noise_floor
+
+CHANNELS = ("torque", "kinematic", "tracking")
+KINEMATIC_ITERATIONS = 8  # fixed-point iterations for twist-dependent forces (backlash)
+
+
+def channel_unit(channel: str, axis: str) -> str:
+    if channel == "torque":
+        return "N" if axis == "linear" else "N m"
+    return "m" if axis == "linear" else "rad"
+
+
+
+
+def _sample_terms(model, params, mech, ctx, t_lin, n1, k_mesh, e1):
+    """Per sample: friction levels, effect force vector (twist solved), encoder error, twist."""
+    zero_f = jnp.zeros(model.structure.n_dof, dtype=t_lin.dtype)
+
+    def forces(ctx):
+        f = zero_f
+        for name in model.effects:
+            fe = REGISTRY[name].force(params["effects"][name], ctx, params, mech)
+            if fe is not None:
+                f = f + fe
+        return f
+
+    if model.structure.has_transmission:
+        twist = t_lin / k_mesh
+        f = forces(ctx._replace(mesh_twist=twist))
+        for _ in range(KINEMATIC_ITERATIONS if model.effects else 0):
+            twist = (t_lin + f[e1]) / k_mesh
+            f = forces(ctx._replace(mesh_twist=twist))
+        twist = (t_lin + f[e1]) / k_mesh
+        ctx = ctx._replace(mesh_twist=twist)
+    else:
+        twist = jnp.zeros_like(t_lin)
+        f = forces(ctx)
+    levels = params["friction"]
+    for name in model.effects:
+        levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
+    e = jnp.zeros_like(t_lin)
+    for name in model.effects:
+        ee = REGISTRY[name].encoder_error(params["effects"][name], ctx)
+        if ee is not None:
+            e = e + ee
+    return levels, f, e, twist
+
+
+@partial(jax.jit, static_argnames=("model", "has_motor"))
+def predict_channels(model, params: dict, data: dict, has_motor: bool):
+    """Full-rate predictions (torque at the motor, kinematic theta_motor/N - theta) for concatenated runs.
+
+    `data`: t, theta (raw), v, a, tau, theta_motor (raw), vm, am (motor shaft), h (step to the next
+    sample, s), start (1.0 at the first sample of a run)."""
+    st = model.structure
+    mech = build_mechanics(st, params)
+    dtype = mech.M.dtype
+    gc = st.index("GC")
+    theta, v, a, tau = data["theta"], data["v"], data["a"], data["tau"]
+    if st.has_transmission:
+        e1 = st.index("E1")
+        n1 = params["transmission"]["hd_ratio"]
+        n2 = mech.n2
+        k_mesh = mech.stiffness_mesh
+        j_e1, d_e1 = mech.M[e1, e1], mech.D[e1, e1]
+        if has_motor:
+            acc_e1, vel_e1 = data["am"] / n1, data["vm"] / n1
+        else:
+            acc_e1, vel_e1 = n2 * a, n2 * v
+        t_lin = n1 * tau - j_e1 * acc_e1 - d_e1 * vel_e1
+    else:
+        e1 = 0
+        n1 = jnp.asarray(1.0, dtype)
+        n2 = jnp.asarray(1.0, dtype)
+        k_mesh = jnp.asarray(1.0, dtype)
+        t_lin = jnp.zeros_like(tau)
+    theta_motor = data["theta_motor"] if has_motor else mech.ratio * theta
+    ctx = EffectContext(t=data["t"], theta=theta, v=v, theta_gear=theta, theta_motor=theta_motor,
+                        mesh_twist=jnp.zeros_like(theta), tau_motor=tau)
+    levels, f, e, twist = jax.vmap(lambda c, tl: _sample_terms(model, params, mech, c, tl, n1, k_mesh, e1))(ctx, t_lin)
+
+    # LuGre bristles along the measured velocity (exact update, rate frozen at the mean velocity of a step).
+    # Torque through the bearing from the measured torque: at a run's start the bristles are set to
+    # carry it (clipped to the sliding level), whatever the motion (a run may start at rest, stuck).
+    f_e1 = f[:, e1] if st.has_transmission else jnp.zeros_like(tau)
+    f_gc = f[:, gc]
+    j_e2 = mech.M[gc, gc]
+    j_eff = mech.r @ mech.M @ mech.r
+    d_eff = mech.r @ mech.D @ mech.r
+    rf = f @ mech.r
+    if st.has_transmission:
+        t_bearing = n2 * (t_lin + f_e1) + f_gc - j_e2 * a
+    else:
+        t_bearing = mech.ratio * tau - j_eff * a - d_eff * v + rf
+
+    def start_z(lv, vel, tb):
+        g = stribeck_level(lv, vel)
+        return jnp.clip(tb - lv["viscous"] * vel, -g, g) / lv["bristle_stiffness"]
+
+    v_next = jnp.concatenate([v[1:], v[-1:]])
+
+    def step(z, x):
+        lv, v0, v1, h, start, tb = x
+        z = jnp.where(start > 0, start_z(lv, v0, tb), z)
+        vstar = 0.5 * (v0 + v1)
+        bs = BristleStep(lv, z, vstar, h)
+        return bs.next_z(vstar), bs.mean_torque(vstar)
+
+    z0 = jnp.zeros((), dtype)
+    _, t_step = jax.lax.scan(step, z0, (levels, v, v_next, data["h"], data["start"], t_bearing))
+    prev = jnp.concatenate([t_step[:1], t_step[:-1]])
+    prev = jnp.where(data["start"] > 0, t_step, prev)
+    friction = 0.5 * (prev + t_step)  # at the samples: mean of the steps before and after
+
+    if st.has_transmission and has_motor:
+        tau_pred = (j_e1 * acc_e1 + d_e1 * vel_e1 - f_e1 + (friction + j_e2 * a - f_gc) / n2) / n1
+    else:
+        tau_pred = (j_eff * a + d_eff * v + friction - rf) / mech.ratio
+    if st.has_transmission:
+        support = t_bearing / params["support"]["stiffness"] if st.has_support else jnp.zeros_like(a)
+        kin_pred = support + twist / n2 - e
+    else:
+        kin_pred = jnp.zeros_like(a)
+    return tau_pred, kin_pred
+
+
+class Replay:
+    """Runs prepared for replay through one model structure (concatenated, full rate)."""
+
+    def __init__(self, model, preps: list[Prepared]):
+        self.model = model
+        self.preps = preps
+        self.has_torque = all(p.tau is not None for p in preps)
+        self.has_motor = all(p.theta_motor is not None for p in preps)
+        self.has_kinematic = self.has_torque and self.has_motor and model.structure.has_transmission
+        self.has_tracking = all(p.theta_ref is not None for p in preps)
+        self.bounds = np.cumsum([0] + [p.n for p in preps])
+
+        def cat(get):
+            return jnp.asarray(np.concatenate([get(p) for p in preps]))
+
+        zeros = [np.zeros(p.n) for p in preps]
+        self.data = {
+            "t": cat(lambda p: p.t), "theta": cat(lambda p: p.theta), "v": cat(lambda p: p.v),
+            "a": cat(lambda p: p.a),
+            "tau": cat(lambda p: p.tau if p.tau is not None else np.zeros(p.n)),
+            "theta_motor": cat(lambda p: p.theta_motor if self.has_motor else np.zeros(p.n)),
+            "vm": cat(lambda p: p.vm if self.has_motor else np.zeros(p.n)),
+            "am": cat(lambda p: p.am if self.has_motor else np.zeros(p.n)),
+            "h": cat(lambda p: np.full(p.n, p.dt)),
+            "start": jnp.asarray(np.concatenate([np.r_[1.0, z[1:]] for z in zeros])),
+        }
+        self._keep = []
+        for p in preps:
+            m = len(decimate(np.zeros(p.n), p.q))
+            edge = edge_samples(p.dt, p.q)
+            self._keep.append(slice(edge, max(edge + 1, m - edge)))
+
+    # -- channel bookkeeping -------------------------------------------------------------------
+    def channels(self) -> list[str]:
+        out = []
+        if self.has_torque:
+            out.append("torque")
+        if self.has_kinematic:
+            out.append("kinematic")
+        return out
+
+    def ratio(self, params) -> float:
+        return float(build_mechanics(self.model.structure, params).ratio)
+
+    def measured_full(self, channel: str, params) -> list[np.ndarray]:
+        if channel == "torque":
+            return [p.tau for p in self.preps]
+        n = self.ratio(params)
+        return [p.theta_motor / n - p.theta for p in self.preps]
+
+    def reduce(self, x: np.ndarray, channel: str) -> list[np.ndarray]:
+        """Full-rate concatenated samples (axis 0; columns allowed) -> per run decimated, trimmed;
+        for the kinematic channel the per-run mean (encoder zero) removed."""
+        out = []
+        for i, p in enumerate(self.preps):
+            seg = np.asarray(x[self.bounds[i]:self.bounds[i + 1]])
+            d = decimate(seg, p.q)[self._keep[i]]
+            if channel == "kinematic":
+                d = d - d.mean(axis=0)
+            out.append(d)
+        return out
+
+    def decimated_time(self) -> list[np.ndarray]:
+        return [p.t[:: p.q][: len(decimate(np.zeros(p.n), p.q))][self._keep[i]] for i, p in enumerate(self.preps)]
+
+    def decimated(self, name: str) -> list[np.ndarray]:
+        """A prepared signal (theta_f, v, a) on the residuals' samples (decimated, trimmed)."""
+        return [decimate(getattr(p, name), p.q)[self._keep[i]] for i, p in enumerate(self.preps)]
+
+    def predict_full(self, params) -> dict[str, np.ndarray]:
+        tau_pred, kin_pred = predict_channels(self.model, params, self.data, self.has_motor)
+        return {"torque": np.asarray(tau_pred), "kinematic": np.asarray(kin_pred)}
+
+    def residuals(self, params) -> dict[str, dict]:
+        """Per channel: {'residual': [per run], 'measured': [per run]} (decimated, trimmed)."""
+        pred = self.predict_full(params)
+        out = {}
+        for ch in self.channels():
+            meas = np.concatenate(self.measured_full(ch, params))
+            out[ch] = {"measured": self.reduce(meas, ch), "residual": self.reduce(meas - pred[ch], ch)}
+        return out
+
+
+@dataclasses.dataclass
+class ChannelStats:
+    unit: str
+    rms: float
+    relative_error: float
+    noise_floor: float
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def channel_stats(channel: str, axis: str, residual: list[np.ndarray], measured: list[np.ndarray],
+                  dts: list[float]) -> ChannelStats:
+    r = np.concatenate(residual)
+    m = np.concatenate(measured)
+    floors = [noise_floor(ri, dt) for ri, dt in zip(residual, dts, strict=True)]
+    weights = np.array([len(ri) for ri in residual], dtype=float)
+    floor = float(np.sqrt(np.sum(weights * np.square(floors)) / weights.sum()))
+    rms = float(np.sqrt(np.mean(r**2)))
+    rel = float(np.linalg.norm(r) / np.linalg.norm(m)) if np.any(m) else float("nan")
+    return ChannelStats(channel_unit(channel, axis), rms, rel, floor)

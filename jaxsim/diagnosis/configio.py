@@ -1,0 +1,73 @@
+"""Writing a fitted configuration: the same TOML a user writes, usable wherever a configuration is."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from jaxsim.config import LINEAR_EFFECT_UNITS, Config, parse_config
+from jaxsim.effects import REGISTRY
+
+
+def _number(x: float) -> str:
+    x = float(x)
+    if not math.isfinite(x):
+        raise ValueError(f"non-finite fitted value {x!r}")
+    return repr(x)
+
+
+def _value(v) -> str:
+    arr = np.asarray(v, dtype=float)
+    if arr.ndim == 0:
+        return _number(arr)
+    return "[" + ", ".join(_number(x) for x in arr) + "]"
+
+
+def fitted_config_text(config: Config, params: dict, fitted: dict[str, str], effects: list[str], name: str,
+                       description: str) -> str:
+    """TOML of `config` with the leaves of `params` named in `fitted` ('section.key' -> source text)
+    and the effects `effects` (their parameters from params['effects']) as [effects.NAME] tables."""
+    lines = [f"# {description}", f"name = {json.dumps(name)}", f"description = {json.dumps(description)}",
+             f"axis = {json.dumps(config.axis)}", ""]
+    for section, entries in config.sections.items():
+        lines.append(f"[{section}]")
+        for key, entry in entries.items():
+            label = f"{section}.{key}"
+            value = float(np.asarray(params[section][key])) if label in fitted else entry.value
+            source = fitted.get(label, entry.source)
+            lines.append(f"{key} = {{ value = {_number(value)}, unit = {json.dumps(entry.unit)}, "
+                         f"source = {json.dumps(source)} }}")
+        lines.append("")
+    for eff in effects:
+        lines.append(f"[effects.{eff}]")
+        for key, spec in REGISTRY[eff].parameters.items():
+            unit = LINEAR_EFFECT_UNITS.get(spec.unit, spec.unit) if config.axis == "linear" else spec.unit
+            source = fitted.get(f"{eff}.{key}")
+            if source is None:
+                old = config.effects.get(eff, {}).get(key)
+                source = old.source if old is not None else "default of the effect (not fitted)"
+            lines.append(f"{key} = {{ value = {_value(params['effects'][eff][key])}, unit = {json.dumps(unit)}, "
+                         f"source = {json.dumps(source)} }}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_fitted_config(path: str | Path, text: str) -> Path:
+    """Validate the text as a configuration, then write it atomically."""
+    path = Path(path)
+    parse_config(text, str(path))  # refuses to write what could not be read back
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

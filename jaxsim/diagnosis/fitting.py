@@ -1,0 +1,313 @@
+"""Least-squares fitting through the JAX replay: base refit, effect candidates, `derot fit`.
+
+The parameters being fitted are a *layout*: entries that each set one leaf (or one
+element of an array leaf) of the parameter tree, `value` entries (leaf = x * scale)
+and `polar` entries (amplitude/phase from u, w: see `candidates`). The residual is
+the measured minus predicted channel (decimated, `Replay.reduce`), each channel
+weighted by sqrt(n_eff / RSS0) so that the objective is the Gaussian likelihood
+with a variance per channel and correlated samples counted as independent ones
+(`signals.effective_samples`). Levenberg-Marquardt with Marquardt's diagonal
+scaling; the Jacobian by forward-mode autodiff (`jax.jacfwd`) through the bristle
+replay and the effects' hooks, so an effect that is linear in its parameters
+(most are, given the motion) converges in one step: the linear least-squares fast
+path is the first Gauss-Newton step.
+
+Model selection: BIC with the effective sample counts,
+    score = -(sum_c n_eff,c ln(RSS1_c / RSS0_c) + k ln(sum_c n_eff,c)),
+positive = the effect is worth its k parameters; significant above `SIGNIFICANCE`
+(10: "very strong" evidence on Kass and Raftery's scale).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsim.effects import REGISTRY
+from jaxsim.model import EffectError, effect_params
+
+from .candidates import overrides as template_overrides
+from .candidates import template
+from .channels import Replay, predict_channels
+from .signals import effective_samples
+
+SIGNIFICANCE = 10.0
+POLAR_START = 1e-9  # u = w at the start of a polar pair (A ~ 1.4e-9: inactive, gradient well defined)
+
+
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    kind: str  # value | polar
+    path: tuple  # leaf path in the parameter tree
+    index: int | None = None  # element of an array leaf
+    phase_path: tuple | None = None  # polar: the phase leaf
+
+    @property
+    def width(self) -> int:
+        return 2 if self.kind == "polar" else 1
+
+    @property
+    def label(self) -> str:
+        name = self.path[1] + "." + self.path[2] if self.path[0] == "effects" else ".".join(self.path)
+        return name if self.index is None else f"{name}[{self.index}]"
+
+    @property
+    def group(self) -> str:
+        """The effect (or 'base') the entry belongs to."""
+        return self.path[1] if self.path[0] == "effects" else "base"
+
+
+def _get(tree, path):
+    for k in path:
+        tree = tree[k]
+    return tree
+
+
+def _set(tree, path, value):
+    if not path:
+        return value
+    new = dict(tree)
+    new[path[0]] = _set(tree[path[0]], path[1:], value)
+    return new
+
+
+def apply_layout(layout: tuple[Entry, ...], x, scales, params):
+    """The parameter tree with the layout's leaves set from x."""
+    i = 0
+    for e in layout:
+        if e.kind == "value":
+            value = x[i] * scales[i]
+            leaf = jnp.asarray(_get(params, e.path))
+            params = _set(params, e.path, value if e.index is None else leaf.at[e.index].set(value))
+        else:
+            u, w = x[i] * scales[i], x[i + 1] * scales[i + 1]
+            amp, ph = jnp.sqrt(u * u + w * w), jnp.arctan2(w, u)
+            params = _set(params, e.path, jnp.asarray(_get(params, e.path)).at[e.index].set(amp))
+            params = _set(params, e.phase_path, jnp.asarray(_get(params, e.phase_path)).at[e.index].set(ph))
+        i += e.width
+    return params
+
+
+def read_layout(layout, params) -> tuple[np.ndarray, np.ndarray]:
+    """(x, scales) reproducing the current leaves of `params`."""
+    xs, scales = [], []
+    for e in layout:
+        leaf = np.asarray(_get(params, e.path), dtype=float)
+        value = float(leaf if e.index is None else leaf[e.index])
+        if e.kind == "value":
+            scale = abs(value) if e.group == "base" and value != 0 else 1.0
+            xs.append(value / scale)
+            scales.append(scale)
+        else:
+            phase = float(np.asarray(_get(params, e.phase_path))[e.index])
+            if value == 0:
+                xs += [POLAR_START, POLAR_START]
+            else:
+                xs += [value * np.cos(phase), value * np.sin(phase)]
+            scales += [1.0, 1.0]
+    return np.array(xs, dtype=float), np.array(scales, dtype=float)
+
+
+def effect_layout(name: str, params) -> tuple[Entry, ...]:
+    tpl = template(name)
+    out = []
+    p = params["effects"][name]
+    for key in tpl.get("free", ()):
+        leaf = np.asarray(p[key])
+        if leaf.ndim == 0:
+            out.append(Entry("value", ("effects", name, key)))
+        else:
+            out += [Entry("value", ("effects", name, key), i) for i in range(leaf.shape[0])]
+    for amp, ph in tpl.get("polar", ()):
+        out += [Entry("polar", ("effects", name, amp), i, ("effects", name, ph)) for i in range(np.asarray(p[amp]).shape[0])]
+    return tuple(out)
+
+
+def base_layout(model, params, channels) -> tuple[Entry, ...]:
+    """Nominal parameters refitted before any effect is blamed: the friction curve (Fc, Fv; Fs and vs
+    where the configuration has a Stribeck dip) and the load inertia, in the torque channel only (the
+    kinematic channel would let the inertia absorb what a dead zone does)."""
+    out = []
+    fr = params["friction"]
+    if "torque" in channels:
+        keys = ["coulomb", "viscous"]
+        if float(fr["stiction"]) > float(fr["coulomb"]):
+            keys += ["stiction", "stribeck_velocity"]
+        out += [Entry("value", ("friction", k)) for k in keys if float(fr[k]) > 0]
+        out.append(Entry("value", ("load", "inertia")))
+    return tuple(out)
+
+
+@partial(jax.jit, static_argnames=("model", "layout", "has_motor"))
+def _pred_and_jac(model, layout, has_motor, x, scales, params, data):
+    def f(x):
+        return predict_channels(model, apply_layout(layout, x, scales, params), data, has_motor)
+
+    return f(x), jax.jacfwd(f)(x)
+
+
+@dataclasses.dataclass
+class FitState:
+    """Where a fit stands: the parameter tree, per-channel RSS and sample counts."""
+
+    params: dict
+    rss: dict[str, float]
+    n: dict[str, int]
+    n_eff: dict[str, float]
+    residuals: dict[str, list]
+    x: np.ndarray | None = None
+    cov: np.ndarray | None = None
+    layout: tuple = ()
+    scales: np.ndarray | None = None
+
+
+class Fitter:
+    """Replay + layout machinery for one set of runs and one model with every candidate effect compiled in."""
+
+    def __init__(self, replay: Replay):
+        self.replay = replay
+        self.channels = replay.channels()
+
+    def state(self, params, n_eff: dict | None = None) -> FitState:
+        res = self.replay.residuals(params)
+        rss, n, ne, resid = {}, {}, {}, {}
+        for ch in self.channels:
+            r = np.concatenate(res[ch]["residual"])
+            rss[ch] = float(np.sum(r**2))
+            n[ch] = int(r.size)
+            ne[ch] = (n_eff or {}).get(ch) or float(sum(effective_samples(ri) for ri in res[ch]["residual"]))
+            resid[ch] = res[ch]["residual"]
+        return FitState(params, rss, n, ne, resid)
+
+    def _weighted(self, pred, jac, params, weights, channels):
+        rows, jrows = [], []
+        for k, ch in enumerate(self.channels):
+            if ch not in channels:
+                continue
+            meas = np.concatenate(self.replay.measured_full(ch, params))
+            r = np.concatenate(self.replay.reduce(meas - np.asarray(pred[k]), ch))
+            j = np.concatenate(self.replay.reduce(-np.asarray(jac[k]), ch))
+            rows.append(r * weights[ch])
+            jrows.append(j * weights[ch])
+        return np.concatenate(rows), np.concatenate(jrows)
+
+    def fit(self, params, layout: tuple[Entry, ...], reference: FitState, max_iter: int = 12,
+            active: np.ndarray | None = None, channels: tuple[str, ...] | None = None) -> FitState:
+        """Levenberg-Marquardt on the layout's entries, channel weights from `reference`
+        (on `channels` only, default all)."""
+        channels = tuple(self.channels) if channels is None else channels
+        weights = {ch: np.sqrt(reference.n_eff[ch] / max(reference.rss[ch], 1e-300)) for ch in self.channels}
+        x, scales = read_layout(layout, params)
+        act = np.ones(x.size, bool) if active is None else active
+        data = self.replay.data
+
+        def evaluate(x):
+            pred, jac = _pred_and_jac(self.replay.model, layout, self.replay.has_motor, jnp.asarray(x),
+                                      jnp.asarray(scales), params, data)
+            return self._weighted(pred, jac, params, weights, channels)
+
+        r, J = evaluate(x)
+        cost = float(r @ r)
+        lam = 1e-3
+        for _ in range(max_iter):
+            Ja = J[:, act]
+            g = Ja.T @ r
+            H = Ja.T @ Ja
+            d = np.sqrt(np.maximum(np.diag(H), 1e-300))
+            improved = False
+            for _ in range(8):
+                A = H / np.outer(d, d) + lam * np.eye(len(d))
+                try:
+                    step = -np.linalg.solve(A, g / d) / d
+                except np.linalg.LinAlgError:
+                    lam *= 10
+                    continue
+                x_new = x.copy()
+                x_new[act] += step
+                r_new, J_new = evaluate(x_new)
+                cost_new = float(r_new @ r_new)
+                if np.isfinite(cost_new) and cost_new < cost:
+                    rel = (cost - cost_new) / max(cost, 1e-300)
+                    x, r, J, cost = x_new, r_new, J_new, cost_new
+                    lam = max(lam / 10, 1e-9)
+                    improved = True
+                    break
+                lam *= 10
+            if not improved or rel < 1e-7:
+                break
+        fitted = jax.tree_util.tree_map(np.asarray, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales), params))
+        st = self.state(fitted, reference.n_eff)
+        Ja = J[:, act]
+        dof = max(r.size - int(act.sum()), 1)
+        try:
+            cov_a = np.linalg.pinv(Ja.T @ Ja) * float(r @ r) / dof
+        except np.linalg.LinAlgError:
+            cov_a = np.full((int(act.sum()),) * 2, np.nan)
+        cov = np.zeros((x.size, x.size))
+        cov[np.ix_(act, act)] = cov_a
+        st.x, st.cov, st.layout, st.scales = x, cov, layout, scales
+        return st
+
+
+def bic_score(before: FitState, after: FitState, k: int) -> float:
+    """-(delta BIC): positive when the extra k parameters are worth it."""
+    total = 0.0
+    for ch in before.rss:
+        ratio = max(after.rss[ch], 1e-300) / max(before.rss[ch], 1e-300)
+        total += before.n_eff[ch] * np.log(ratio)
+    return float(-(total + k * np.log(sum(before.n_eff.values()))))
+
+
+def candidate_effects(config, structure) -> list[str]:
+    """Registered effects that apply to this configuration (those needing a missing part are not candidates)."""
+    out = []
+    for name in sorted(REGISTRY):
+        try:
+            effect_params(name, None, structure)
+        except EffectError:
+            continue
+        out.append(name)
+    return out
+
+
+def diagnosis_effects(names, t_max) -> dict:
+    return {name: template_overrides(name, t_max) for name in names}
+
+
+def parameter_report(state: FitState) -> dict:
+    """{'friction.coulomb': {'value', 'std'}, 'mesh_ripple.amplitude': {'value': [...], 'std': [...]}, ...}."""
+    layout, x, scales, cov = state.layout, state.x, state.scales, state.cov
+
+    def leaves(xv):
+        p = apply_layout(layout, xv, jnp.asarray(scales), state.params)
+        out = []
+        for e in layout:
+            v = _get(p, e.path)
+            out.append(v if e.index is None else v[e.index])
+            if e.kind == "polar":
+                out.append(_get(p, e.phase_path)[e.index])
+        return jnp.stack([jnp.asarray(o, dtype=float) for o in out])
+
+    values = np.asarray(leaves(jnp.asarray(x)))
+    T = np.asarray(jax.jacfwd(leaves)(jnp.asarray(x)))
+    std = np.sqrt(np.clip(np.diag(T @ cov @ T.T), 0, None))
+    report: dict = {}
+    i = 0
+    for e in layout:
+        keys = [(e.path, values[i], std[i])]
+        if e.kind == "polar":
+            keys.append((e.phase_path, values[i + 1], std[i + 1]))
+        i += len(keys)
+        for path, v, s in keys:
+            name = (path[1] + "." + path[2]) if path[0] == "effects" else ".".join(path)
+            if e.index is None:
+                report[name] = {"value": float(v), "std": float(s)}
+            else:
+                slot = report.setdefault(name, {"value": [], "std": []})
+                slot["value"].append(float(v))
+                slot["std"].append(float(s))
+    return report

@@ -1,0 +1,151 @@
+"""Signal preparation for replaying measured runs (the published IDIM-LS protocol).
+
+Inverse dynamic identification (Gautier; Janot, Gautier and Brunot 2019 for EMPS):
+- the positions are low-passed by a 4th-order Butterworth filter run forwards and
+  backwards (zero phase), 100 Hz by default;
+- velocities and accelerations are central differences of the filtered positions;
+- the measured and predicted signals are decimated together ("parallel
+  decimation"): the same zero-phase anti-alias filter (scipy.signal.decimate,
+  Chebyshev I of order 8 at 0.8 x the new Nyquist) and one sample in q kept, so
+  the residual lives in the band the rigid model can describe (40 Hz at 1 kHz, q = 10);
+- the first and last `EDGE_S` seconds of each run are dropped after decimation: the
+  filters' start-up and the one-sided differences at the ends are not data.
+
+Sampling need not be uniform in the format; a run whose steps vary by more than
+0.1 % is resampled here by linear interpolation onto its median step, and the
+`Prepared.resampled` flag says so (the commands print it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.signal
+
+CUTOFF_HZ = 100.0  # Butterworth cutoff on positions (IDIM-LS protocol)
+TARGET_RATE_HZ = 100.0  # decimated rate: 1 kHz / 10, a 40 Hz analysis band
+EDGE_S = 0.1  # s dropped at each end of a run after decimation
+
+
+@dataclasses.dataclass
+class Prepared:
+    """One run, uniformly sampled, with filtered positions and their derivatives (float64 arrays)."""
+
+    name: str
+    t: np.ndarray  # s, uniform
+    dt: float  # s
+    theta: np.ndarray  # rad (m), band encoder, raw
+    theta_f: np.ndarray  # filtered
+    v: np.ndarray  # rad/s, central differences of theta_f
+    a: np.ndarray  # rad/s^2
+    tau: np.ndarray | None  # N m (N), measured motor torque, raw
+    theta_motor: np.ndarray | None  # rad, motor shaft, raw
+    vm: np.ndarray | None  # rad/s, motor shaft, filtered + differenced
+    am: np.ndarray | None
+    theta_ref: np.ndarray | None
+    resampled: bool
+    q: int  # decimation factor
+    cutoff_hz: float
+
+    @property
+    def n(self) -> int:
+        return len(self.t)
+
+
+def lowpass(x: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
+    """4th-order Butterworth, zero phase (filtfilt), at cutoff_hz (capped at 0.8 Nyquist)."""
+    nyq = 0.5 / dt
+    wn = min(cutoff_hz / nyq, 0.8)
+    b, a = scipy.signal.butter(4, wn)
+    return scipy.signal.filtfilt(b, a, x, padlen=min(3 * max(len(a), len(b)), len(x) - 1))
+
+
+def decimation_factor(dt: float, target_rate_hz: float = TARGET_RATE_HZ) -> int:
+    return max(1, int(round(1.0 / (dt * target_rate_hz))))
+
+
+def decimate(x: np.ndarray, q: int) -> np.ndarray:
+    """Parallel decimation along axis 0 (zero-phase Chebyshev anti-alias filter), q = 1: unchanged."""
+    if q <= 1:
+        return np.asarray(x, dtype=float)
+    x = np.asarray(x, dtype=float)
+    out = x
+    remaining = q
+    # scipy recommends factors <= 13 per stage.
+    while remaining > 1:
+        f = next(f for f in range(min(remaining, 13), 1, -1) if remaining % f == 0)
+        out = scipy.signal.decimate(out, f, axis=0, zero_phase=True)
+        remaining //= f
+    return out
+
+
+def edge_samples(dt: float, q: int, edge_s: float = EDGE_S) -> int:
+    return max(1, int(np.ceil(edge_s / (dt * q))))
+
+
+def prepare(run, name: str | None = None, cutoff_hz: float = CUTOFF_HZ,
+            target_rate_hz: float = TARGET_RATE_HZ) -> Prepared:
+    """Uniform sampling, filtered positions, central-difference velocities and accelerations."""
+    t = np.asarray(run["t"], dtype=float)
+    steps = np.diff(t)
+    dt = float(np.median(steps)) if len(steps) else 1.0
+    resampled = bool(len(steps) and np.max(np.abs(steps - dt)) > 1e-3 * dt)
+    cols = {k: np.asarray(run[k], dtype=float) for k in ("theta", "tau_motor", "theta_motor", "theta_ref") if k in run}
+    if resampled:
+        tu = t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1)
+        cols = {k: np.interp(tu, t, v) for k, v in cols.items()}
+        t = tu
+
+    def derivatives(x):
+        xf = lowpass(x, dt, cutoff_hz)
+        v = np.gradient(xf, dt)
+        return xf, v, np.gradient(v, dt)
+
+    theta_f, v, a = derivatives(cols["theta"])
+    vm = am = None
+    if "theta_motor" in cols:
+        _, vm, am = derivatives(cols["theta_motor"])
+    return Prepared(name=name or str(getattr(run, "path", "run")), t=t, dt=dt, theta=cols["theta"], theta_f=theta_f,
+                    v=v, a=a, tau=cols.get("tau_motor"), theta_motor=cols.get("theta_motor"), vm=vm, am=am,
+                    theta_ref=cols.get("theta_ref"), resampled=resampled, q=decimation_factor(dt, target_rate_hz),
+                    cutoff_hz=cutoff_hz)
+
+
+def noise_floor(residual: np.ndarray, dt: float) -> float:
+    """Noise-floor estimate of a (decimated) residual: its white part, rms.
+
+    The median of the Welch power spectral density over the upper part of the band
+    (0.2 to 0.7 of the decimated Nyquist frequency), taken as a flat level over the
+    whole band. A missing effect puts lines or a low-frequency hump into the residual;
+    the median over many bins ignores both, so the floor is what no model of the
+    plant could explain (sensor noise, unmodelled fast dynamics at that level)."""
+    r = np.asarray(residual, dtype=float)
+    if r.size < 16:
+        return float(np.std(r))
+    nper = int(min(256, max(16, r.size // 8)))
+    f, p = scipy.signal.welch(r - r.mean(), fs=1.0 / dt, nperseg=nper, detrend="constant")
+    nyq = 0.5 / dt
+    band = (f >= 0.2 * nyq) & (f <= 0.7 * nyq)
+    if not band.any():
+        return float(np.std(r))
+    # For Welch averages of many segments the distribution is close to normal: median ~ mean.
+    return float(np.sqrt(np.median(p[band]) * nyq))
+
+
+def effective_samples(residual: np.ndarray, max_lag: int = 200) -> float:
+    """n / (1 + 2 sum rho_k): the number of independent samples in a correlated residual
+    (integrated autocorrelation time, the sum cut at the first negative rho)."""
+    r = np.asarray(residual, dtype=float) - np.mean(residual)
+    n = r.size
+    if n < 4 or not np.any(r):
+        return float(n)
+    spec = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(spec * np.conj(spec))[: min(max_lag, n - 1) + 1]
+    acf = acf / acf[0]
+    tau = 1.0
+    for rho in acf[1:]:
+        if rho <= 0:
+            break
+        tau += 2 * rho
+    return float(n / tau)

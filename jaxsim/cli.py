@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ["campaign", "simulate", "trajectory", "reproduce", "config", "effects", "bench"]
+COMMANDS = ["campaign", "simulate", "trajectory", "reproduce", "config", "effects", "bench", "rl", "compensators"]
 
 
 class UserError(Exception):

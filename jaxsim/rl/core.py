@@ -245,22 +245,42 @@ def env_step(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario
     return state, observe(scales, integ.mech.ratio, row), reward(scales, mean_e2, a), terminated, mean_e2
 
 
-@partial(jax.jit, static_argnames=("spec",))
+def _reset_key(spec: EnvSpec) -> EnvSpec:
+    return spec._replace(episode_steps=0)  # the episode length does not enter the computation: one compilation
+
+
+def _step_key(spec: EnvSpec) -> EnvSpec:
+    return spec._replace(episode_steps=0, pre_roll_ticks=0)
+
+
 def batched_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario):
-    """reset_scenario over a leading scenario axis (constants shared)."""
+    """reset_scenario over a leading scenario axis (constants shared), jitted."""
+    return _batched_reset(_reset_key(spec), scales, const, scenarios)
+
+
+def batched_step(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, actions):
+    """env_step over a leading scenario axis, jitted; observations come back float32, rewards float64."""
+    return _batched_step(_step_key(spec), scales, const, scenarios, states, actions)
+
+
+def select_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, mask):
+    """Lanes where `mask` is True restart (pre-roll) on `scenarios`; the others keep `states`."""
+    return _select_reset(_reset_key(spec), scales, const, scenarios, states, mask)
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def _batched_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario):
     return jax.vmap(lambda s: reset_scenario(spec, scales, const, s))(scenarios)
 
 
 @partial(jax.jit, static_argnames=("spec",))
-def batched_step(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, actions):
-    """env_step over a leading scenario axis; observations and rewards come back float32 / float64."""
+def _batched_step(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, actions):
     st, obs, r, term, e2 = jax.vmap(lambda s, x, a: env_step(spec, scales, const, s, x, a))(scenarios, states, actions)
     return st, obs.astype(jnp.float32), r, term, e2
 
 
 @partial(jax.jit, static_argnames=("spec",))
-def select_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, mask):
-    """Lanes where `mask` is True restart (pre-roll) on `scenarios`; the others keep `states`."""
+def _select_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, mask):
     fresh, obs = jax.vmap(lambda s: reset_scenario(spec, scales, const, s))(scenarios)
 
     def pick(new, old):

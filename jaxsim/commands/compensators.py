@@ -1,0 +1,92 @@
+"""Compare friction compensators on the same held-out scenarios (docs/rl.md).
+
+Runs (a) the classical controller without compensation, (b) with the model-based LuGre
+compensation and (c) each learned compensator (--models; default: the checkpoint shipped in
+jaxsim/rl/data) on the first --n simulated scenarios of the default sky sweep with seed
+--scenario-seed (default 0, disjoint from the training seed 1): each scenario as a campaign runs it,
+--pre-roll s from rest (not counted, default 10) then the --exposure (default 120 s), batched JAX
+(vmap over scenarios). Prints rms and PtV quantiles and pass fractions (2 arcsec rms and 6 arcsec
+PtV, no tick at the motor's torque limit) per compensator and, for each pair, the paired Wilcoxon
+signed-rank p-value, the bootstrap 95 % CI of the median rms difference and the matched-pairs
+rank-biserial effect size. --out DIR writes results.json, scenarios.csv, cdf.png and
+paired_differences.png; --json prints the JSON result alone on stdout.
+
+Examples:
+  derot compensators                                   # 1000 scenarios x 130 s (about 20 min on 2 cores)
+  derot compensators --n 64 --exposure 10 --out out/comp
+  derot compensators --models out/diffsim.npz out/sac.zip --json
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from . import nonnegative_int, positive_int
+
+NAME = "compensators"
+HELP = "classical vs LuGre vs learned friction compensators on held-out scenarios, with paired statistics"
+
+
+def _seconds(text: str) -> float:
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got '{text}'") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got '{text}'")
+    return value
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--models", nargs="*", default=None, metavar="M",
+                        help="learned compensators: checkpoints (.npz, derot rl train --algo diffsim) or SB3 "
+                             "models (.zip with their .json); default: the shipped ones; none given: only "
+                             "classical and lugre")
+    parser.add_argument("--n", type=positive_int, default=1000, help="held-out scenarios (default 1000)")
+    parser.add_argument("--scenario-seed", type=nonnegative_int, default=0,
+                        help="campaign seed of the held-out scenarios (default 0; must differ from the models' "
+                             "training seed)")
+    parser.add_argument("--pre-roll", type=_seconds, default=10.0,
+                        help="s tracked from rest before the exposure, not counted (default 10, the campaign's)")
+    parser.add_argument("--exposure", type=_seconds, default=120.0,
+                        help="s of exposure over which rms and PtV are taken (default 120, the campaign's)")
+    parser.add_argument("--lanes", type=positive_int, default=1024, help="scenarios per compiled call (default 1024)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="write results.json, scenarios.csv, cdf.png, paired_differences.png here")
+    parser.add_argument("--json", action="store_true", help="print the JSON result alone on stdout")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args) -> int:
+    from ..cli import UserError
+    from ..rl.compare import public, run_comparison, shipped_models, write_outputs
+
+    models = [str(m) for m in shipped_models()] if args.models is None else args.models
+    try:
+        result = run_comparison(models, args.n, args.pre_roll, args.exposure, args.scenario_seed, args.lanes,
+                                progress=not (args.quiet or args.json))
+    except (ValueError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    files = write_outputs(result, args.out) if args.out else []
+    if args.json:
+        print(json.dumps(public(result), indent=2))
+        return 0
+    print(f"{result['scenarios']} held-out scenarios (seed {result['held_out_seed']}), {args.pre_roll:g} s pre-roll + "
+          f"{args.exposure:g} s exposure; encoder error theta_ref - band encoder")
+    print(f"{'compensator':<22}{'rms p50':>10}{'rms p90':>10}{'rms max':>10}{'PtV p50':>10}{'PtV max':>10}"
+          f"{'pass':>9}")
+    for name, c in result["compensators"].items():
+        r, p = c["rms_arcsec"], c["ptv_arcsec"]
+        print(f"{name:<22}{r['p50']:>10.4g}{r['p90']:>10.4g}{r['max']:>10.4g}{p['p50']:>10.4g}{p['max']:>10.4g}"
+              f"{100 * c['pass_fraction']:>8.1f}%")
+    print("pairs (rms a - rms b, arcsec):")
+    for q in result["pairs"]:
+        print(f"  {q['a']} - {q['b']}: median {q['median_diff_arcsec']:+.3g} [{q['ci95'][0]:+.3g}, "
+              f"{q['ci95'][1]:+.3g}], Wilcoxon p = {q['wilcoxon_p']:.3g}, rank-biserial {q['effect_size']:+.3f}")
+    for f in files:
+        print(f"wrote {f}", file=sys.stderr)
+    return 0

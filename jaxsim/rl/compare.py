@@ -1,0 +1,160 @@
+"""The held-out comparison of `derot compensators`: compensators x scenarios, statistics, pictures."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from .evaluate import Compensator, evaluate_compensator
+from .policies import load_policy
+from .scenarios import HELD_OUT_SEED, ScenarioSet, training_spec
+from .stats import paired_comparison, quantiles
+
+DATA = Path(__file__).parent / "data"
+
+
+def shipped_models() -> list[Path]:
+    """The compensator checkpoints shipped with the package (jaxsim/rl/data/*.npz)."""
+    return sorted(DATA.glob("*.npz"))
+
+
+def held_out_ids(n: int, seed: int = HELD_OUT_SEED, campaign=None) -> tuple[dict, np.ndarray]:
+    """Scenario sets per compensation ("none", "lugre") of the held-out plan and its first n simulated rows."""
+    size = int(np.ceil(n * 1.05)) + 16
+    for _ in range(6):
+        sets = {c: ScenarioSet(training_spec(campaign, seed, size, c)) for c in ("none", "lugre")}
+        ids = sets["none"].ids
+        if len(ids) >= n:
+            return sets, ids[:n]
+        size *= 2
+    raise ValueError(f"fewer than {n} simulated scenarios in the held-out space")
+
+
+def load_compensators(models: list[str | Path], held_out_seed: int) -> list[Compensator]:
+    comps = [Compensator("classical", "none"), Compensator("lugre", "lugre")]
+    names = {"classical", "lugre"}
+    for m in models:
+        policy = load_policy(m)
+        env = policy.meta.get("env", {})
+        if int(env.get("scenario_seed", -1)) == held_out_seed:
+            raise ValueError(f"{m}: trained on scenario seed {held_out_seed}, the held-out seed; not a held-out test")
+        name = Path(m).stem
+        while name in names:
+            name += "'"
+        names.add(name)
+        comps.append(Compensator(name, env.get("compensation", "none"), policy))
+    return comps
+
+
+def run_comparison(models, n: int, pre_roll: float = 10.0, exposure: float = 120.0, seed: int = HELD_OUT_SEED,
+                   lanes: int = 1024, progress: bool = True, campaign=None) -> dict:
+    """Evaluate classical, lugre and each model on the same n held-out scenarios; the JSON result."""
+    from tqdm import tqdm
+
+    comps = load_compensators(models, seed)
+    sets, ids = held_out_ids(n, seed, campaign)
+    metrics = {}
+    for comp in comps:
+        bar = tqdm(total=len(ids), desc=comp.name, unit="scen", disable=not progress,
+                   bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}]")
+        try:
+            metrics[comp.name] = evaluate_compensator(comp, sets, ids, pre_roll, exposure, lanes=lanes,
+                                                      progress=bar.update)
+        finally:
+            bar.close()
+    result = {
+        "scenarios": int(len(ids)),
+        "held_out_seed": int(seed),
+        "pre_roll_s": pre_roll,
+        "exposure_s": exposure,
+        "requirement": {"rms_arcsec": REQUIREMENT_RMS_ARCSEC, "ptv_arcsec": REQUIREMENT_PTV_ARCSEC},
+        "compensators": {
+            name: {"rms_arcsec": quantiles(m.rms), "ptv_arcsec": quantiles(m.ptv),
+                   "pass_fraction": float(np.mean(m.passed)), "finite_fraction": float(np.mean(m.finite)),
+                   "action_rms": float(np.mean(m.action_rms)),
+                   "model": str(next((c.policy.meta.get("command", "") for c in comps if c.name == name and c.policy),
+                                     ""))}
+            for name, m in metrics.items()},
+        "pairs": [paired_comparison(a, metrics[a].rms, b, metrics[b].rms)
+                  for a, b in itertools.combinations(list(metrics), 2)],
+    }
+    result["_metrics"] = metrics
+    result["_ids"] = ids
+    return result
+
+
+def write_outputs(result: dict, out: str | Path) -> list[Path]:
+    """results.json, scenarios.csv, cdf.png, paired_differences.png in directory `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics, ids = result["_metrics"], result["_ids"]
+    files = [out / "results.json", out / "scenarios.csv", out / "cdf.png", out / "paired_differences.png"]
+    files[0].write_text(json.dumps(public(result), indent=2) + "\n")
+    cols = ["scenario"] + [f"{n}_{q}" for n in metrics for q in ("rms_arcsec", "ptv_arcsec", "passed")]
+    rows = [cols]
+    for i, s in enumerate(ids):
+        row = [str(int(s))]
+        for m in metrics.values():
+            row += [f"{m.rms[i]:.6g}", f"{m.ptv[i]:.6g}", str(int(m.passed[i]))]
+        rows.append(row)
+    files[1].write_text("\n".join(",".join(r) for r in rows) + "\n")
+    _plot_cdf(metrics, files[2])
+    _plot_pairs(metrics, files[3])
+    return files
+
+
+def public(result: dict) -> dict:
+    return {k: v for k, v in result.items() if not k.startswith("_")}
+
+
+def _plot_cdf(metrics, path):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4))
+    FigureCanvasAgg(fig)
+    for j, (attr, limit, label) in enumerate((("rms", REQUIREMENT_RMS_ARCSEC, "rms"),
+                                              ("ptv", REQUIREMENT_PTV_ARCSEC, "PtV"))):
+        ax = fig.add_subplot(1, 2, j + 1)
+        for name, m in metrics.items():
+            x = np.sort(getattr(m, attr)[np.isfinite(getattr(m, attr))])
+            ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post",
+                    label=f"{name} ({100 * np.mean(getattr(m, attr) <= limit):.1f} % <= {limit:g})")
+        ax.axvline(limit, color="k", ls="--", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"encoder-error {label} over the exposure (arcsec)")
+        ax.set_ylabel("fraction of held-out scenarios")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def _plot_pairs(metrics, path):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    names = list(metrics)
+    base = names[0]
+    others = names[1:]
+    fig = Figure(figsize=(5 * max(1, len(others)), 4))
+    FigureCanvasAgg(fig)
+    for j, name in enumerate(others):
+        ax = fig.add_subplot(1, max(1, len(others)), j + 1)
+        a, b = metrics[name].rms, metrics[base].rms
+        ax.scatter(b, a - b, s=4, alpha=0.5)
+        ax.axhline(0, color="k", lw=0.8)
+        med = np.nanmedian(a - b)
+        ax.axhline(med, color="r", lw=0.8, label=f"median {med:+.3g} arcsec")
+        ax.set_xscale("log")
+        ax.set_xlabel(f"{base} rms (arcsec)")
+        ax.set_ylabel(f"{name} rms - {base} rms (arcsec)")
+        ax.set_yscale("symlog", linthresh=1e-4)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)

@@ -1,0 +1,145 @@
+"""A compensator trained by gradient descent *through* the differentiable plant (optax).
+
+The policy is the small MLP of jaxsim.rl.policies (8 -> 32 -> 32 -> 1, tanh, last layer
+initialised x0.01 so the untrained compensator adds ~0). The loss is the environment's negative
+mean reward over whole episodes of a batch of training scenarios,
+
+    loss = mean over scenarios and steps of [ mean_ticks(e^2) / error_scale^2 + action_penalty a^2 ],
+
+computed by the same pure functions the environment steps with (jaxsim.rl.core.advance and
+observe), unrolled with `lax.scan` (one `jax.checkpoint` per decision, so memory stays at one
+state per decision) and differentiated with `jax.value_and_grad`, truncated: the episode is cut
+into windows of WINDOW decisions and no gradient flows into a window's start state (through whole
+episodes the gradient of the stick-slip loop explodes). Surrogate for the gradient: the
+encoder and motor-encoder quantisation are switched off in training (rounding is piecewise
+constant: its derivative is zero and would cut every path from the action to the measured error;
+the resolutions are 3.6e-9 rad and 2^-20 turn, far below the 0.01 arcsec sensor noise that stays).
+Evaluation (`derot compensators`) runs the unmodified plant. Adam with the global gradient norm
+clipped to 1; every iteration a fresh batch of training scenarios (seed `scenario_seed`, default 1)
+drawn with the training seed.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from functools import cache, partial
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import core
+from .policies import Policy, apply_policy, init_mlp
+from .scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
+
+WINDOW = 40  # decisions (0.2 s) per truncated-backpropagation window: the gradient through the stick-slip
+# closed loop grows without bound over whole episodes (measured: global norm 1e74 after 5 Adam steps at 1000)
+ACTIVATION = "tanh"
+OUTPUT = "tanh"
+
+
+def without_quantisation(params: dict) -> dict:
+    sensors = dict(params["sensors"])
+    sensors["encoder_resolution"] = jnp.zeros_like(sensors["encoder_resolution"])
+    sensors["motor_encoder_counts"] = jnp.zeros_like(sensors["motor_encoder_counts"])
+    return {**params, "sensors": sensors}
+
+
+def episode_loss(spec, scales, const, layers, scenario, state, n_steps: int, window_steps: int):
+    """-(mean reward) of one scenario over `n_steps` decisions from `state`, the policy acting."""
+    from ..plant import make_integrator
+
+    params, pp = core.scenario_params(const, scenario)
+    integ = make_integrator(spec.model, params)
+
+    @jax.checkpoint
+    def body(st, _):
+        a = apply_policy(layers, ACTIVATION, OUTPUT, core.observe(scales, integ.mech.ratio, st.row))
+        carry, row, s2 = core.advance(spec, params, pp, integ, scenario.key, st.carry, st.tick,
+                                      a * scales.action_torque, spec.ticks_per_step)
+        r = core.reward(scales, s2 / spec.ticks_per_step, a)
+        return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), r
+
+    def window(st, _):  # truncated backpropagation: no gradient flows into a window's start state
+        return jax.lax.scan(body, jax.lax.stop_gradient(st), None, length=window_steps)
+
+    if n_steps % window_steps:
+        raise ValueError(f"the episode's {n_steps} steps are not a whole number of {window_steps}-step windows")
+    _, r = jax.lax.scan(window, state, None, length=n_steps // window_steps)
+    return -jnp.mean(r)
+
+
+@partial(jax.jit, static_argnames=("spec", "n_steps", "window_steps"))
+def batch_loss(spec, scales, const, layers, scenarios, states, n_steps, window_steps):
+    return jnp.mean(jax.vmap(lambda s, st: episode_loss(spec, scales, const, layers, s, st, n_steps, window_steps))(
+        scenarios, states))
+
+
+@partial(jax.jit, static_argnames=("spec", "n_steps", "window_steps", "optimizer"))
+def _update(spec, scales, const, layers, opt_state, scenarios, states, n_steps, window_steps, optimizer):
+    import optax
+
+    loss, grads = jax.value_and_grad(lambda p: batch_loss(spec, scales, const, p, scenarios, states, n_steps,
+                                                          window_steps))(layers)
+    updates, opt_state = optimizer.update(grads, opt_state, layers)
+    return optax.apply_updates(layers, updates), opt_state, loss, optax.global_norm(grads)
+
+
+@cache
+def _optimizer(learning_rate: float):
+    """One object per learning rate: the jitted update is keyed on it (a new chain would recompile)."""
+    import optax
+
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate))
+
+
+def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate: float = 3e-3,
+                  hidden: tuple[int, ...] = (32, 32), window: int = WINDOW, env_kwargs: dict | None = None, log_csv=None,
+                  progress: bool = True, command: str = "") -> Policy:
+    """Train for `iterations` Adam steps; returns the Policy (its meta records the environment and the run)."""
+    from tqdm import tqdm
+
+    env = {"ticks_per_step": core.TICKS_PER_STEP, "pre_roll": core.PRE_ROLL, "exposure": core.EXPOSURE,
+           "error_scale_arcsec": core.ERROR_SCALE_ARCSEC, "action_penalty": core.ACTION_PENALTY,
+           "compensation": "none", "scenario_seed": TRAIN_SEED, "n_scenarios": TRAIN_SCENARIOS, "campaign": None}
+    env.update(env_kwargs or {})
+    ss = ScenarioSet(training_spec(env["campaign"], env["scenario_seed"], env["n_scenarios"], env["compensation"]))
+    spec = core.make_env_spec(ss.model, env["ticks_per_step"], env["pre_roll"], env["exposure"])
+    scales = core.make_scales(spec, ss.constants.params, env["error_scale_arcsec"], env["action_penalty"])
+    const = core.Constants(without_quantisation(ss.constants.params), ss.constants.profile)
+    layers = init_mlp(jax.random.PRNGKey(seed), (len(core.OBSERVATION), *hidden, 1))
+    optimizer = _optimizer(float(learning_rate))
+    opt_state = optimizer.init(layers)
+    rng = np.random.default_rng(seed)
+    writer = None
+    if log_csv is not None:
+        Path(log_csv).parent.mkdir(parents=True, exist_ok=True)
+        fh = open(log_csv, "w", newline="")  # noqa: SIM115 (closed below)
+        writer = csv.writer(fh)
+        writer.writerow(["iteration", "loss", "grad_norm", "wall_s"])
+    t0 = time.perf_counter()
+    history = []
+    bar = tqdm(range(iterations), desc="diffsim", unit="it", disable=not progress)
+    try:
+        for it in bar:
+            scen = ss.inputs(rng.choice(ss.ids, batch))
+            states, _ = core.batched_reset(spec, scales, const, scen)
+            layers, opt_state, loss, gnorm = _update(spec, scales, const, layers, opt_state, scen, states,
+                                                     spec.episode_steps, window, optimizer)
+            loss, gnorm = float(loss), float(gnorm)
+            history.append(loss)
+            bar.set_postfix(loss=f"{loss:.4g}", grad=f"{gnorm:.3g}")
+            if writer:
+                writer.writerow([it, loss, gnorm, round(time.perf_counter() - t0, 3)])
+    finally:
+        bar.close()
+        if writer:
+            fh.close()
+    meta = {"algo": "diffsim", "env": env, "command": command,
+            "training": {"iterations": iterations, "seed": seed, "batch": batch, "learning_rate": learning_rate,
+                         "hidden": list(hidden), "window": window, "final_loss": history[-1] if history else None,
+                         "first_loss": history[0] if history else None,
+                         "wall_s": round(time.perf_counter() - t0, 1)}}
+    return Policy(jax.tree_util.tree_map(lambda x: np.asarray(x), layers), ACTIVATION, OUTPUT, meta)

@@ -1,0 +1,201 @@
+"""Held-out evaluation of compensators: batched JAX (vmap over scenarios, lax.scan over decisions).
+
+Each scenario runs as a campaign scenario does (jaxsim.campaign.runner): from rest on its preset
+track, `pre_roll` s (default the campaign's 10 s) whose errors are not counted, then the
+`exposure` (120 s) over which rms and PtV of the encoder error e = theta_ref - band encoder are
+taken (jaxsim.simulate.Summary, restarted at the exposure's start). Compensators:
+
+- "classical": the cascaded controller alone (compensation "none");
+- "lugre": the same with the model-based LuGre compensation (`make_model(..., compensation="lugre")`);
+- a learned policy: the classical controller plus the policy's torque, decided every
+  `ticks_per_step` ticks from the environment's observation (jaxsim.rl.core.observe), engaged
+  from the policy's training pre-roll on (1 s by default: the state the environment hands it
+  first); before that the classical loop runs alone, as in the environment.
+
+A scenario passes with: finite, no tick at the motor's torque limit, rms <= 2 arcsec, PtV <= 6 arcsec
+(the campaign's `passed`, whose zenith/altitude flags exclude the scenario beforehand here).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import ARCSEC
+from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from . import core
+from .policies import Policy, apply_policy
+
+SEGMENT_MAX = 2000  # decisions per jitted call at most (progress granularity)
+
+
+@dataclasses.dataclass
+class Compensator:
+    name: str
+    compensation: str = "none"  # the controller's model-based compensation
+    policy: Policy | None = None
+
+    @property
+    def ticks_per_step(self) -> int:
+        return int(self.policy.meta.get("env", {}).get("ticks_per_step", core.TICKS_PER_STEP)) if self.policy else 0
+
+    @property
+    def engage(self) -> float:
+        return float(self.policy.meta.get("env", {}).get("pre_roll", core.PRE_ROLL)) if self.policy else 0.0
+
+
+@dataclasses.dataclass
+class Metrics:
+    rms: np.ndarray  # (n,) arcsec
+    ptv: np.ndarray  # (n,) arcsec
+    passed: np.ndarray  # (n,) bool
+    finite: np.ndarray  # (n,) bool
+    saturated: np.ndarray  # (n,) bool
+    action_rms: np.ndarray  # (n,) rms of the action over the engaged decisions (1 = action_torque)
+
+
+def _initial(spec, const, scenario):
+    from ..simulate import initial_carry
+
+    params, pp = core.scenario_params(const, scenario)
+    carry = initial_carry(spec.model, params, spec.profile, pp)
+    zero = jnp.zeros((), jnp.result_type(params["load"]["inertia"]))
+    return core.EnvState(carry, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), core.Row(*([zero] * 6)))
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def initial_states(spec, const, scenarios):
+    return jax.vmap(lambda s: _initial(spec, const, s))(scenarios)
+
+
+@partial(jax.jit, static_argnames=("spec", "activation", "output", "n", "active", "restart"))
+def run_segment(spec, scales, const, scenarios, states, layers, activation, output, n, active, restart):
+    """`n` decisions of every scenario; returns (states, sum of a^2 per scenario)."""
+    from ..plant import make_integrator
+    from ..simulate import initial_summary
+
+    def one(s, st):
+        params, pp = core.scenario_params(const, s)
+        integ = make_integrator(spec.model, params)
+        dtype = jnp.result_type(params["load"]["inertia"])
+        if restart:
+            st = st._replace(carry=st.carry._replace(summary=initial_summary(dtype)))
+
+        def body(st, _):
+            if active:
+                a = apply_policy(layers, activation, output, core.observe(scales, integ.mech.ratio, st.row))
+            else:
+                a = jnp.zeros((), dtype)
+            carry, row, _ = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
+                                         spec.ticks_per_step)
+            return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), a * a
+
+        st, a2 = jax.lax.scan(body, st, None, length=n)
+        return st, jnp.sum(a2)
+
+    return jax.vmap(one)(scenarios, states)
+
+
+def _phases(engage: int, pre: int, exp: int) -> list[tuple[int, bool, bool]]:
+    """(decisions, policy active, restart statistics first) per jitted call."""
+    g = math.gcd(math.gcd(engage, pre - engage), exp) if engage else math.gcd(pre, exp)
+    seg = max(d for d in range(1, min(g, SEGMENT_MAX) + 1) if g % d == 0)
+    out = []
+    for length, active, restart in ((engage, False, False), (pre - engage, True, False), (exp, True, True)):
+        done = 0
+        while done < length:
+            out.append((seg, active, restart and done == 0))
+            done += seg
+    return out
+
+
+def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray, pre_roll: float, exposure: float,
+                         lanes: int = 1024, progress=None, scales_kwargs: dict | None = None) -> Metrics:
+    """Metrics of `comp` on plan rows `ids` of the held-out set (scenario_sets[compensation])."""
+    ss = scenario_sets[comp.compensation]
+    k = comp.ticks_per_step or core.TICKS_PER_STEP
+    spec = core.make_env_spec(ss.model, k, pre_roll, exposure)
+    env = (comp.policy.meta.get("env", {}) if comp.policy else {})
+    scales = core.make_scales(spec, ss.constants.params,
+                              env.get("error_scale_arcsec", core.ERROR_SCALE_ARCSEC),
+                              env.get("action_penalty", core.ACTION_PENALTY))
+    dt_step = k * ss.model.dt
+    pre = spec.pre_roll_ticks // k
+    if spec.pre_roll_ticks % k:
+        raise ValueError(f"pre_roll {pre_roll} s is not a whole number of {comp.name}'s decisions ({dt_step:g} s)")
+    engage = round(comp.engage / dt_step) if comp.policy else pre
+    if comp.policy and not 0 < engage <= pre:
+        raise ValueError(f"{comp.name} engages at {comp.engage} s: the evaluation's pre-roll ({pre_roll} s) must be "
+                         "at least that")
+    phases = _phases(engage, pre, spec.episode_steps) if comp.policy else _phases(0, pre, spec.episode_steps)
+    layers = comp.policy.layers if comp.policy else ()
+    act = comp.policy.activation if comp.policy else "tanh"
+    out = comp.policy.output if comp.policy else "tanh"
+    results = []
+    for start in range(0, len(ids), lanes):
+        block = np.asarray(ids[start:start + lanes])
+        pad = lanes - len(block) if len(ids) > lanes else 0
+        rows = np.concatenate([block, np.full(pad, block[0])]) if pad else block
+        scen = ss.inputs(rows)
+        states = initial_states(spec, ss.constants, scen)
+        a2 = jnp.zeros(len(rows))
+        for n, active, restart in phases:
+            states, s = run_segment(spec, scales, ss.constants, scen, states, layers, act, out, n,
+                                    bool(active and comp.policy), restart)
+            a2 = a2 + s
+            if progress:
+                jax.block_until_ready(a2)
+                progress(len(block) * n / sum(p[0] for p in phases))
+        summ = jax.device_get(states.carry.summary)
+        n_act = sum(p[0] for p in phases if p[1]) if comp.policy else 1
+        results.append({
+            "sum2": np.asarray(summ.sum_error2)[:len(block)], "n": np.asarray(summ.n)[:len(block)],
+            "hi": np.asarray(summ.max_error)[:len(block)], "lo": np.asarray(summ.min_error)[:len(block)],
+            "finite": np.asarray(summ.finite)[:len(block)], "sat": np.asarray(summ.n_saturated)[:len(block)] > 0,
+            "a": np.sqrt(np.asarray(a2)[:len(block)] / n_act)})
+    cat = {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+    with np.errstate(invalid="ignore"):
+        rms = np.sqrt(cat["sum2"] / np.maximum(cat["n"], 1)) / ARCSEC
+        ptv = (cat["hi"] - cat["lo"]) / ARCSEC
+    finite = cat["finite"] & np.isfinite(rms)
+    passed = finite & ~cat["sat"] & (rms <= REQUIREMENT_RMS_ARCSEC) & (ptv <= REQUIREMENT_PTV_ARCSEC)
+    return Metrics(rms, ptv, passed, finite, cat["sat"], cat["a"])
+
+
+@partial(jax.jit, static_argnames=("spec", "activation", "output"))
+def _episode_returns(spec, scales, const, scenarios, layers, activation, output):
+    def one(s):
+        from ..plant import make_integrator
+
+        st, _ = core.reset_scenario(spec, scales, const, s)
+        params, pp = core.scenario_params(const, s)
+        integ = make_integrator(spec.model, params)
+
+        def body(st, _):
+            a = apply_policy(layers, activation, output, core.observe(scales, integ.mech.ratio, st.row))
+            carry, row, s2 = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
+                                          spec.ticks_per_step)
+            return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), \
+                core.reward(scales, s2 / spec.ticks_per_step, a)
+
+        _, r = jax.lax.scan(body, st, None, length=spec.episode_steps)
+        return jnp.sum(r)
+
+    return jax.vmap(one)(scenarios)
+
+
+def episode_returns(policy: Policy, scenario_set, ids, env: dict | None = None) -> np.ndarray:
+    """Undiscounted return of one environment episode per scenario (rows `ids` of `scenario_set`), the policy
+    acting on the float64 observation (batched; the environment itself hands it float32)."""
+    env = {**policy.meta.get("env", {}), **(env or {})}
+    spec = core.make_env_spec(scenario_set.model, env.get("ticks_per_step", core.TICKS_PER_STEP),
+                              env.get("pre_roll", core.PRE_ROLL), env.get("exposure", core.EXPOSURE))
+    scales = core.make_scales(spec, scenario_set.constants.params, env.get("error_scale_arcsec", core.ERROR_SCALE_ARCSEC),
+                              env.get("action_penalty", core.ACTION_PENALTY))
+    return np.asarray(_episode_returns(spec, scales, scenario_set.constants, scenario_set.inputs(ids), policy.layers,
+                                       policy.activation, policy.output))

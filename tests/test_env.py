@@ -1,0 +1,185 @@
+"""Derotator-v0: the checkers, units against the plain closed loop, determinism, options, the vector env."""
+
+import warnings
+
+import gymnasium
+import jax
+import numpy as np
+import pytest
+
+import envs
+from envs.derotator import DerotatorEnv
+from envs.vector import DerotatorVectorEnv, SB3VecEnv
+from jaxsim import ARCSEC
+from jaxsim.campaign.scenarios import profile_constants
+from jaxsim.rl import core
+from jaxsim.simulate import simulate
+
+SHORT = {"exposure": 0.1}  # 20 steps of 5 ms: the episode end is reached in the tests
+
+
+@pytest.fixture(scope="module")
+def env():
+    return DerotatorEnv(render_mode="rgb_array", **SHORT)
+
+
+def test_gymnasium_checker_passes_without_warnings():
+    from gymnasium.utils.env_checker import check_env
+
+    e = gymnasium.make("Derotator-v0", render_mode="rgb_array")
+    assert e.spec.max_episode_steps == 1000  # 5 s exposure / (5 ticks x 1 ms)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(e.unwrapped)
+
+
+def test_sb3_checker_passes_without_warnings(env):
+    from stable_baselines3.common.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, warn=True)
+
+
+def test_spaces_are_float32_and_documented(env):
+    assert env.action_space.dtype == np.float32 and env.action_space.shape == (1,)
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    assert env.observation_space.dtype == np.float32 and env.observation_space.shape == (len(core.OBSERVATION),)
+    for name, _, _ in core.OBSERVATION:
+        assert name.replace("_", " ").split()[0] in envs.derotator.__doc__.lower() or name in envs.derotator.__doc__
+
+
+def test_action_unit_is_stiction_over_ratio(env):
+    # micado: Fs = 1700 N m (nominal bearing stiction), N = 160 x 471/17 = 4432.9
+    ratio = 160 * 471 / 17
+    assert float(env.scales.action_torque) == pytest.approx(1700.0 / ratio, rel=1e-12)
+
+
+def test_zero_action_reproduces_the_plain_closed_loop_and_the_reward_formula(env):
+    """Oracle: jaxsim.simulate.simulate (run_ticks) on the same campaign scenario, noise key and track."""
+    obs0, info = env.reset(seed=3)
+    ss = env.scenarios
+    scen = ss.inputs([info["scenario"]])
+    params = core.merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
+    pp = {**profile_constants(ss.spec), **{k: v[0] for k, v in scen.profile_varying.items()}}
+    k, n_steps = env.env_spec.ticks_per_step, 6
+    n_pre = env.env_spec.pre_roll_ticks
+    tr = simulate(ss.model, params, "field", pp, scen.key[0], n_pre + k * n_steps)
+    e = np.asarray(tr.encoder_error)
+    err = 0.05 * ARCSEC
+    assert obs0[0] == pytest.approx(np.clip(e[n_pre - 1] / err, -10, 10), rel=1e-6)
+    for j in range(n_steps):
+        obs, r, term, trunc, step_info = env.step(np.zeros(1, np.float32))
+        window = e[n_pre + j * k:n_pre + (j + 1) * k]
+        assert r == pytest.approx(-np.mean(window**2) / err**2, rel=1e-9)
+        assert step_info["error_rms_arcsec"] == pytest.approx(np.sqrt(np.mean(window**2)) / ARCSEC, rel=1e-9)
+        assert obs[0] == pytest.approx(np.clip(window[-1] / err, -10, 10), rel=1e-6)
+        omega = np.asarray(tr.omega_ref)[n_pre + (j + 1) * k - 1]
+        assert obs[2] == pytest.approx(omega / 6.15e-3, rel=1e-6)  # omega_ref / Stribeck velocity
+        tau = np.asarray(tr.tau_command)[n_pre + (j + 1) * k - 1]
+        assert obs[7] == pytest.approx(np.clip(tau / float(env.scales.torque), -10, 10), rel=1e-5)
+        assert not term and not trunc
+
+
+def test_action_adds_its_torque_before_saturation(env):
+    """One step with action a from the same state: the first tick's command rises by a Fs/N exactly."""
+    env.reset(seed=4)
+    state = env._state
+    a = 0.25
+    out = {}
+    for act in (0.0, a):
+        st, *_ = core.batched_step(env.env_spec, env.scales, env.scenarios.constants, env._scenario, state,
+                                   np.array([act]))
+        out[act] = float(st.row.tau_classical[0]) + act * float(env.scales.action_torque)
+    # the classical part of the last tick differs (the loop reacts), so check the first tick directly
+    from jaxsim.plant import make_integrator
+    from jaxsim.simulate import closed_loop_tick, tick_noise
+
+    params, pp = core.scenario_params(env.scenarios.constants, jax.tree_util.tree_map(lambda x: x[0], env._scenario))
+    integ = make_integrator(env.scenarios.model, params)
+    carry = jax.tree_util.tree_map(lambda x: x[0], state.carry)
+    k = int(state.tick[0])
+    noise = tick_noise(env.scenarios.model, env._scenario.key[0], k, np.float64)
+    taus = [float(closed_loop_tick(env.scenarios.model, params, "field", pp, integ, carry, k, noise, True,
+                                   np.float64(x * float(env.scales.action_torque)))[1].tau_command) for x in (0.0, a)]
+    assert taus[1] - taus[0] == pytest.approx(a * 1700.0 / (160 * 471 / 17), rel=1e-9)
+    assert abs(taus[1]) < 2.0  # below the motor's 2 N m limit: unsaturated
+
+
+def test_same_seed_same_episode_other_seed_other_scenario():
+    a, b = DerotatorEnv(**SHORT), DerotatorEnv(**SHORT)
+    oa, ia = a.reset(seed=11)
+    ob, ib = b.reset(seed=11)
+    assert ia["scenario"] == ib["scenario"] and np.array_equal(oa, ob)
+    acts = np.random.default_rng(0).uniform(-1, 1, (8, 1)).astype(np.float32)
+    for x in acts:
+        ra, rb = a.step(x), b.step(x)
+        assert np.array_equal(ra[0], rb[0]) and ra[1] == rb[1]
+    draws = {a.reset(seed=s)[1]["scenario"] for s in range(8)}
+    assert len(draws) > 1
+
+
+def test_options_fix_the_scenario_and_variables(env):
+    _, info = env.reset(options={"scenario": 17})
+    assert info["scenario"] == 17
+    _, info2 = env.reset(seed=99, options={"scenario": 17, "variables": {"stiction_scale": 1.15, "dec": -40.0}})
+    assert info2["scenario"] == 17 and info2["design"]["stiction_scale"] == 1.15 and info2["design"]["dec"] == -40.0
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"scenrio": 1})
+    with pytest.raises(ValueError, match="unknown scenario variable"):
+        env.reset(options={"variables": {"declination": 1.0}})
+    with pytest.raises(TypeError):
+        DerotatorEnv(exposur=1.0)
+
+
+def test_episode_truncates_at_the_exposure_end_and_render(env):
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, term, trunc, _ = env.step(np.zeros(1, np.float32))
+        steps += 1
+        if term or trunc:
+            break
+    assert trunc and not term and steps == 20  # 0.1 s / 5 ms
+    img = env.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3 and img.std() > 0
+
+
+def test_vector_env_equals_a_loop_of_single_envs_across_an_autoreset():
+    n = 3
+    vec = DerotatorVectorEnv(n, **SHORT)
+    single = DerotatorEnv(**SHORT)
+    acts = np.random.default_rng(1).uniform(-1, 1, (23, n, 1)).astype(np.float32)
+    obs, info = vec.reset(seed=5)
+    v_obs, v_rew, v_final = [obs], [], None
+    for t in range(23):
+        obs, r, term, trunc, inf = vec.step(acts[t])
+        v_rew.append(r)
+        if t == 19:
+            assert trunc.all() and not term.any() and inf["_final_obs"].all()
+            v_final = inf["final_obs"]
+        v_obs.append(obs)
+    for i in range(n):
+        o, si = single.reset(seed=5 + i)
+        assert si["scenario"] == info["scenario"][i]
+        np.testing.assert_allclose(o, v_obs[0][i], rtol=1e-6, atol=1e-6)
+        for t in range(23):
+            o, r, term, trunc, _ = single.step(acts[t, i])
+            np.testing.assert_allclose(r, v_rew[t][i], rtol=1e-9)
+            if t == 19:
+                assert trunc
+                np.testing.assert_allclose(o, v_final[i], rtol=1e-6, atol=1e-6)
+                # the lane's generator continues as the single env's does after its reset(): no seed
+                o, _ = single.reset()
+            np.testing.assert_allclose(o, v_obs[t + 1][i], rtol=1e-6, atol=1e-6)
+
+
+def test_sb3_adapter_reports_terminal_observations():
+    sb = SB3VecEnv(DerotatorVectorEnv(2, **SHORT))
+    sb.seed(0)
+    obs = sb.reset()
+    assert obs.shape == (2, len(core.OBSERVATION)) and obs.dtype == np.float32
+    for _ in range(20):
+        obs, rew, done, infos = sb.step(np.zeros((2, 1), np.float32))
+        assert rew.shape == (2,) and len(infos) == 2
+    assert done.all() and all("terminal_observation" in i and i["TimeLimit.truncated"] for i in infos)

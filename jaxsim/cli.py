@@ -1,6 +1,6 @@
 """The `derot` command: one console entry point, one module per subcommand.
 
-Each module in `jaxsim.commands` has `NAME`, `HELP`, `add_arguments(parser)` and
+Each module in `jaxsim.commands` (the subcommand's name, '-' read as '_') has `NAME`, `HELP`, `add_arguments(parser)` and
 `run(args) -> int`. User errors (bad files, bad values) raise `UserError` or a
 `ValueError` subclass and are printed as one line on stderr, exit status 2.
 """
@@ -11,7 +11,8 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ["campaign", "simulate", "trajectory", "reproduce", "config", "effects", "bench", "rl", "compensators"]
+COMMANDS = ["campaign", "simulate", "trajectory", "reproduce", "config", "effects", "bench", "rl", "compensators", "compare",
+            "diagnose", "fit", "demo-data"]
 
 
 class UserError(Exception):
@@ -28,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"derot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
-        module = importlib.import_module(f"jaxsim.commands.{name}")
+        module = importlib.import_module(f"jaxsim.commands.{name.replace('-', '_')}")
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
@@ -40,11 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from jaxsim.config import ConfigError
+    from jaxsim.measurement import MeasurementError
     from jaxsim.model import EffectError
 
     try:
         return int(args._run(args) or 0)
-    except (UserError, ConfigError, EffectError) as exc:
+    except (UserError, ConfigError, EffectError, MeasurementError) as exc:
         print(f"derot {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

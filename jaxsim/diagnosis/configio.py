@@ -38,8 +38,11 @@ def fitted_config_text(config: Config, params: dict, fitted: dict[str, str], eff
         lines.append(f"[{section}]")
         for key, entry in entries.items():
             label = f"{section}.{key}"
-            value = float(np.asarray(params[section][key])) if label in fitted else entry.value
-            source = fitted.get(label, entry.source)
+            value = float(np.asarray(params[section][key]))
+            source = fitted.get(label)
+            if source is None:
+                source = entry.source if value == entry.value else \
+                    f"derot fit: moved from {entry.value!r} to keep the constraints (Fs >= Fc); was: {entry.source}"
             lines.append(f"{key} = {{ value = {_number(value)}, unit = {json.dumps(entry.unit)}, "
                          f"source = {json.dumps(source)} }}")
         lines.append("")

@@ -9,8 +9,8 @@ the true friction, the hidden effects and their parameters) is written to
 `truth.json` beside the runs, never into them.
 
 The runs (1 kHz, `RUN_PLAN`):
-- `fast_pos`, `fast_neg`: constant +-0.2 rad/s for 33 s, more than a full
-  revolution after the 1 s ramp. 0.2 rad/s is 11 deg/s, above the derotator's
+- `fast_pos`, `fast_neg`: constant +-0.3 rad/s for 23 s, more than a full
+  revolution after the 1 s ramp. 0.3 rad/s is 17 deg/s, above the derotator's
   3 deg/s: at the stand's field-rotation rates a revolution takes hours, and
   angle-periodic effects (friction over angle, band-encoder errors) need the
   whole circle. The speeds are documented here and in docs/diagnosis.md.
@@ -38,7 +38,7 @@ import numpy as np
 
 from jaxsim.config import load_config
 from jaxsim.effects import REGISTRY
-from jaxsim.measurement import UNITS_ROTARY, trace_columns, write_run
+from jaxsim.measurement import SPEC_COLUMNS, UNITS_ROTARY, Run, trace_columns, write_run
 from jaxsim.model import make_model
 from jaxsim.profiles import PROFILES, evaluate, profile_params
 from jaxsim.simulate import initial_carry, run_ticks
@@ -48,8 +48,8 @@ from .tracking import PROFILE, reference_profile
 RATE_HZ = 1000.0
 # name -> (profile, parameters, duration s)
 RUN_PLAN = {
-    "fast_pos": ("constant", {"velocity": 0.2, "ramp": 1.0}, 33.0),
-    "fast_neg": ("constant", {"velocity": -0.2, "ramp": 1.0}, 33.0),
+    "fast_pos": ("constant", {"velocity": 0.3, "ramp": 1.0}, 23.0),
+    "fast_neg": ("constant", {"velocity": -0.3, "ramp": 1.0}, 23.0),
     "slow_pos": ("constant", {"velocity": 0.01, "ramp": 1.0}, 6.0),
     "slow_neg": ("constant", {"velocity": -0.01, "ramp": 1.0}, 6.0),
     "reversal": ("reversal", {"amplitude": 0.05, "period": 6.0, "phase": -np.pi / 2}, 12.0),
@@ -65,7 +65,7 @@ HIDDEN = {
     "mesh_ripple": {"amplitude": [15.0, 0.0], "phase": [0.5, 0.0]},
     "motor_cogging": {"amplitude": [0.02, 0.0], "phase": [0.3, 0.0]},
     "encoder_error": {"cos": [2.4e-6, 0.0, 0.0, 0.0], "sin": [0.0, 1.5e-6, 0.0, 0.0]},
-    "friction_scale": {"profile_time": [0.0, 33.0], "profile_factor": [1.0, 1.3]},
+    "friction_scale": {"profile_time": [0.0, 23.0], "profile_factor": [1.0, 1.3]},
 }
 PAIR = ("position_friction", "backlash")
 
@@ -129,7 +129,8 @@ def simulate_scenario(hidden: dict[str, dict], seed: int = 0, config: str = "tes
     for i, name in enumerate(RUN_PLAN):
         tr = jax.tree_util.tree_map(lambda x, i=i: np.asarray(x[i]), traces)
         cols = trace_columns(tr)
-        runs[name] = {k: v[: lengths[i]] for k, v in cols.items()}
+        # Only what a test stand measures: the simulation's true angles and friction stay out of the runs.
+        runs[name] = {k: cols[k][: lengths[i]] for k in SPEC_COLUMNS}
     truth = {
         "config": cfg.name,
         "hidden_effects": {n: {k: np.asarray(v).tolist() for k, v in params["effects"][n].items()} for n in hidden},
@@ -154,3 +155,8 @@ def write_scenario(outdir: str | Path, hidden: dict[str, dict], seed: int = 0, c
         write_run(outdir / f"{name}.csv", cols, sidecar, comments=["derot demo-data (truth in truth.json)"])
     (outdir / "truth.json").write_text(json.dumps(truth, indent=1), encoding="utf-8")
     return truth
+
+
+def as_runs(runs: dict[str, dict]) -> list[Run]:
+    """In-memory `Run`s of simulated columns (as `read_run` would give them back)."""
+    return [Run(Path(f"{name}.csv"), cols, {"axis": "rotary", "config": "test_stand"}, 1) for name, cols in runs.items()]

@@ -15,7 +15,12 @@ path is the first Gauss-Newton step.
 Model selection: BIC with the effective sample counts,
     score = -(sum_c n_eff,c ln(RSS1_c / RSS0_c) + k ln(sum_c n_eff,c)),
 positive = the effect is worth its k parameters; significant above `SIGNIFICANCE`
-(10: "very strong" evidence on Kass and Raftery's scale).
+(10: "very strong" evidence on Kass and Raftery's scale) *and* explaining at least
+`MIN_EXCESS_EXPLAINED` of the residual above the noise floor in its channel,
+    (RSS0 - RSS1) / (RSS0 - n floor^2) >= 0.3,
+so that a residual at the noise floor names nothing, and the leftovers of an
+imperfect model (a transient the replay does not capture) are not fitted by an
+unrelated effect that happens to take a tenth of them.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from .channels import Replay, predict_channels
 from .signals import effective_samples
 
 SIGNIFICANCE = 10.0
+MIN_EXCESS_EXPLAINED = 0.3
 POLAR_START = 1e-9  # u = w at the start of a polar pair (A ~ 1.4e-9: inactive, gradient well defined)
 
 
@@ -237,7 +243,7 @@ class Fitter:
                     improved = True
                     break
                 lam *= 10
-            if not improved or rel < 1e-7:
+            if not improved or rel < 1e-5:
                 break
         fitted = jax.tree_util.tree_map(np.asarray, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales), params))
         st = self.state(fitted, reference.n_eff)

@@ -24,6 +24,7 @@ from jaxsim.model import EffectError, make_model
 
 from .channels import Replay, channel_stats, channel_unit
 from .fitting import (
+    MIN_EXCESS_EXPLAINED,
     SIGNIFICANCE,
     FitState,
     Fitter,
@@ -34,7 +35,7 @@ from .fitting import (
     effect_layout,
     parameter_report,
 )
-from .signals import decimate, prepare
+from .signals import decimate, noise_floor, prepare
 from .tracking import replay_tracking
 from .views import ChannelSamples, channel_views, worst_segments
 
@@ -158,6 +159,7 @@ class Analysis:
         scored: dict[str, dict] = {}
         remaining = list(self.candidates)
         for _ in range(MAX_MISSING):
+            floors = self._floor_energy(current)
             round_scores = {}
             for name in remaining:
                 lay = effect_layout(name, current.params)
@@ -169,14 +171,18 @@ class Analysis:
                 explained = {ch: 1.0 - st.rss[ch] / current.rss[ch] if current.rss[ch] > 0 else 0.0
                              for ch in current.rss}
                 channel = max(explained, key=explained.get)
+                excess = current.rss[channel] - floors[channel]
+                of_excess = (current.rss[channel] - st.rss[channel]) / excess if excess > 0 else 0.0
                 rep = parameter_report(st)
                 round_scores[name] = {"effect": name, "channel": channel, "explained_fraction": explained[channel],
+                                      "excess_explained": float(of_excess),
                                       "score": score, "significant": False,
                                       "params": {k2.split(".", 1)[1]: v["value"] for k2, v in rep.items()}}
             for name, entry in round_scores.items():
                 if name not in scored or not scored[name]["significant"]:
                     scored[name] = entry
-            best = max(round_scores.values(), key=lambda e: e["score"], default=None)
+            eligible = [e for e in round_scores.values() if e["excess_explained"] >= MIN_EXCESS_EXPLAINED]
+            best = max(eligible, key=lambda e: e["score"], default=None)
             if best is None or best["score"] <= SIGNIFICANCE:
                 break
             best["significant"] = True
@@ -202,12 +208,21 @@ class Analysis:
             "missing": selected,
         }
 
+    def _floor_energy(self, st: FitState) -> dict[str, float]:
+        """n floor^2 per channel: the residual energy a perfect model would leave."""
+        out = {}
+        for ch, runs in st.residuals.items():
+            out[ch] = float(sum(r.size * noise_floor(r, p.dt * p.q) ** 2 for r, p in zip(runs, self.preps, strict=True)))
+        return out
+
     def _rms_rel(self, st: FitState, ch: str) -> dict:
         meas = np.concatenate(self.replay.reduce(np.concatenate(self.replay.measured_full(ch, st.params)), ch))
         return {"rms": float(np.sqrt(st.rss[ch] / st.n[ch])), "relative_error": float(np.sqrt(st.rss[ch]) / np.linalg.norm(meas))}
 
     # -- fit ---------------------------------------------------------------------------------
-    def fit(self, add: list[str]) -> tuple[dict, list[Step], FitState]:
+    def fit(self, add: list[str], only: dict[str, tuple[str, ...]] | None = None) -> tuple[dict, list[Step], FitState]:
+        """Base refit, then each effect of `add` joins (`only[name]`: fit only those parameters)."""
+        only = only or {}
         for name in add:
             if name not in REGISTRY:
                 raise EffectError(f"unknown effect '{name}' (registered: {', '.join(sorted(REGISTRY))})")
@@ -215,13 +230,19 @@ class Analysis:
                 raise EffectError(f"effect '{name}' is already in the configuration {self.config.name}")
             if name not in self.candidates:
                 raise EffectError(f"effect '{name}' does not apply to the configuration {self.config.name}")
+            unknown = set(only.get(name, ())) - set(REGISTRY[name].parameters)
+            if unknown:
+                raise EffectError(f"effect '{name}' has no parameter '{sorted(unknown)[0]}'")
         steps = [self.step("nominal", self.nominal)]
         s0, sb = self._base_fit()
         steps.append(self.step("refit", sb.params))
         current, layout = sb, sb.layout
         reference = self.fitter.state(sb.params)
         for name in add:
-            layout = layout + effect_layout(name, current.params)
+            entries = effect_layout(name, current.params)
+            if name in only:
+                entries = tuple(e for e in entries if e.path[2] in only[name])
+            layout = layout + entries
             current = self.fitter.fit(current.params, layout, reference=reference, max_iter=20)
             current.params = self._physical(current.params)
             steps.append(self.step(f"+ {name}", current.params))

@@ -1,0 +1,54 @@
+"""Simulated test-stand runs with hidden effects, to rehearse the diagnosis loop on.
+
+Each scenario is a directory of runs (constant +-0.3 rad/s over a full revolution,
+constant +-0.01 rad/s, reversals, the sine-velocity profile; 1 kHz, sensor noise as
+configured, the friction 5-10 % off the configuration) with one or two effects hidden
+in the plant; the truth goes to truth.json, apart from the runs. Scenarios: none,
+one per registered effect, pair (position_friction + backlash), or custom effects
+with --effect.
+
+Examples:
+  derot demo-data out/demo                      # every scenario
+  derot demo-data out/demo --scenario backlash
+  derot demo-data out/demo --effect "mesh_ripple:amplitude=[10 0],phase=[0 0]"
+"""
+
+from __future__ import annotations
+
+NAME = "demo-data"
+HELP = "simulate test-stand runs with hidden effects (truth written separately)"
+
+
+def add_arguments(p):
+    p.add_argument("outdir", metavar="OUTDIR", help="directory for the scenarios (one subdirectory each)")
+    p.add_argument("--scenario", action="append", default=[], metavar="NAME",
+                   help="scenario to write (repeatable): none, pair or an effect name; default: all")
+    p.add_argument("--effect", action="append", default=[], metavar="NAME[:key=value,...]",
+                   help="hide these effects instead (repeatable), written as scenario 'custom'")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from jaxsim.cli import UserError
+    from jaxsim.diagnosis.demo import scenarios, write_scenario
+    from jaxsim.model import parse_effect_spec
+
+    available = scenarios()
+    if args.effect:
+        hidden = {}
+        for spec in args.effect:
+            name, ov = parse_effect_spec(spec)
+            hidden[name] = ov
+        todo = {"custom": hidden}
+    else:
+        names = args.scenario or list(available)
+        unknown = [n for n in names if n not in available]
+        if unknown:
+            raise UserError(f"unknown scenario '{unknown[0]}' (known: {', '.join(available)})")
+        todo = {n: available[n] for n in names}
+    for name, hidden in todo.items():
+        write_scenario(Path(args.outdir) / name, hidden, seed=args.seed)
+        print(f"wrote {Path(args.outdir) / name} (hidden: {', '.join(hidden) or 'nothing'})")
+    return 0

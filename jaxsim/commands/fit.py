@@ -1,0 +1,83 @@
+"""Fit the base parameters and added effects to runs; write the fitted configuration.
+
+The friction (Fc, Fv; Fs, vs with a Stribeck dip) and load inertia are refitted,
+then each --add EFFECT joins and base + effects are fitted together (Levenberg-
+Marquardt through the JAX replay: linear least squares where the effect is linear
+in its parameters). --add EFFECT:key,key fits only those parameters (e.g.
+friction_asymmetry:coulomb, a force offset while moving). The configuration
+written is usable wherever one is (derot compare --config FITTED.toml, derot
+simulate --config FITTED.toml): fitted values with their source, the effects as
+[effects.NAME] tables.
+
+JSON: before (the configuration as given) and after (fitted), each channel's rms and
+relative error; noise_floor; params {NAME: {value, std}}; steps of the loop.
+
+Examples:
+  derot fit runs/*.csv --config test_stand --add backlash --out fitted.toml
+  derot fit ../shared/data/emps/emps_estimation.csv --config emps --add friction_asymmetry --out emps_fit.toml --json
+"""
+
+from __future__ import annotations
+
+NAME = "fit"
+HELP = "fit friction and added effects to runs, write the fitted configuration"
+
+
+def add_arguments(p):
+    from ._diagnosis_common import add_run_arguments
+
+    add_run_arguments(p)
+    p.add_argument("--add", action="append", default=[], metavar="EFFECT[:key,...]",
+                   help="an effect to add and fit (repeatable; derot effects lists them); :key,... fits only those "
+                        "parameters")
+    p.add_argument("--out", required=True, metavar="FITTED.toml", help="where to write the fitted configuration")
+    p.add_argument("--name", help="name of the fitted configuration (default: the output file's stem)")
+    p.add_argument("--plot", metavar="FIGURE.png",
+                   help="figure of each channel's residual at each step (nominal, refit, + effect ...)")
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from jaxsim.cli import UserError
+    from jaxsim.diagnosis import Analysis
+    from jaxsim.diagnosis.configio import fitted_config_text, write_fitted_config
+    from jaxsim.diagnosis.plots import plot_steps
+
+    from ._diagnosis_common import load, table
+
+    config, runs, names = load(args)
+    add, only = [], {}
+    for spec in args.add:
+        name, _, keys = spec.partition(":")
+        if name in add:
+            raise UserError(f"--add {name} given twice")
+        add.append(name)
+        if keys.strip():
+            only[name] = tuple(k.strip() for k in keys.split(",") if k.strip())
+    analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
+    result, steps, state = analysis.fit(add, only=only)
+    out = Path(args.out)
+    sources = {}
+    where = ", ".join(Path(n).name for n in names)
+    for label, v in result["params"].items():
+        std = v["std"] if not isinstance(v["std"], list) else max(v["std"])
+        sources[label] = f"derot fit on {where} (std {std:.3g})"
+    text = fitted_config_text(config, state.params, sources, list(config.effects) + add,
+                              args.name or out.stem, f"{config.name} fitted by derot fit to {where}"
+                              + (f" with {', '.join(add)}" if add else ""))
+    write_fitted_config(out, text)
+    if args.plot:
+        plot_steps(steps, Path(args.plot))
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    for st in steps:
+        print(f"-- {st.label}")
+        print(table({ch: s.as_dict() for ch, s in st.stats.items()}))
+    print("\nfitted parameters:")
+    for k, v in result["params"].items():
+        print(f"  {k:<32} {v['value']!s:>40} +- {v['std']!s}")
+    print(f"\nwrote {out}")
+    return 0

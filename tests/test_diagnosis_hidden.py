@@ -1,0 +1,105 @@
+"""Hidden-effect tests: test-stand runs with effects hidden in the plant (jaxsim.diagnosis.demo);
+the oracle is the generator's truth, never a number the diagnosis produced.
+
+Data are simulated once per session (one vmapped batch per scenario, one compilation),
+and every diagnosis in the module shares one compilation of each candidate's fit.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxsim.config import load_config
+from jaxsim.diagnosis import Analysis
+from jaxsim.diagnosis.demo import HIDDEN, PAIR, as_runs, scenarios, simulate_scenario
+from jaxsim.effects import REGISTRY
+
+CONFIG = load_config("test_stand")
+
+
+@pytest.fixture(scope="module")
+def data():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            runs, truth = simulate_scenario(scenarios()[name], seed=1)
+            cache[name] = (as_runs(runs), truth)
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def diagnosis(data):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            runs, _ = data(name)
+            cache[name] = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()
+        return cache[name]
+
+    return get
+
+
+@pytest.mark.parametrize("effect", sorted(REGISTRY))
+def test_each_registered_effect_is_named_first(effect, diagnosis):
+    assert effect in HIDDEN, f"give {effect} a hidden magnitude in jaxsim.diagnosis.demo.HIDDEN"
+    result = diagnosis(effect)
+    assert result["missing"][:1] == [effect], json.dumps(result["candidates"], indent=1)
+    assert result["missing"] == [effect]  # and nothing else is blamed
+    first = result["candidates"][0]
+    assert first["effect"] == effect and first["significant"]
+    assert [c["effect"] for c in result["candidates"] if c["significant"]] == result["missing"]
+
+
+def test_nothing_hidden_names_nothing_and_refits_the_friction(diagnosis, data):
+    result = diagnosis("none")
+    assert result["missing"] == []
+    assert not any(c["significant"] for c in result["candidates"])
+    truth = data("none")[1]["friction_true"]
+    config = data("none")[1]["friction_config"]
+    base = result["base_fit"]["params"]
+    for key in ("coulomb", "stiction", "viscous"):
+        assert abs(config[key] / truth[key] - 1) > 0.04  # the configuration is 5-10 % off
+        assert base[f"friction.{key}"]["value"] == pytest.approx(truth[key], rel=0.02)
+
+
+def test_two_hidden_effects_are_both_named(diagnosis):
+    result = diagnosis("pair")
+    assert sorted(result["missing"]) == sorted(PAIR), json.dumps(result["candidates"], indent=1)
+
+
+def test_fit_with_the_named_effects_reaches_the_noise_floor(data, diagnosis):
+    runs, truth = data("pair")
+    named = diagnosis("pair")["missing"]
+    analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
+    result, steps, _ = analysis.fit(named)
+    for ch in ("torque", "kinematic"):
+        assert result["after"][ch]["rms"] <= 1.5 * result["noise_floor"][ch], (ch, result["after"], result["noise_floor"])
+        assert result["after"][ch]["rms"] <= result["before"][ch]["rms"]
+    width = truth["hidden_effects"]["backlash"]["width"]
+    assert result["params"]["backlash.width"]["value"] == pytest.approx(width, rel=0.1)
+    hidden = truth["hidden_effects"]["position_friction"]
+    fitted = result["params"]["position_friction.coulomb_cos"]["value"]
+    assert np.allclose(fitted, hidden["coulomb_cos"], atol=0.02)
+    assert [s.label for s in steps] == ["nominal", "refit"] + [f"+ {n}" for n in named]
+
+
+def test_demo_data_command_writes_runs_and_truth_apart(tmp_path, capsys):
+    from jaxsim.cli import main
+    from jaxsim.measurement import SPEC_COLUMNS, read_run
+
+    assert main(["demo-data", str(tmp_path), "--scenario", "encoder_error", "--seed", "3"]) == 0
+    out = tmp_path / "encoder_error"
+    truth = json.loads((out / "truth.json").read_text())
+    assert set(truth["hidden_effects"]) == {"encoder_error"}
+    csvs = sorted(out.glob("*.csv"))
+    assert len(csvs) == 6
+    run = read_run(csvs[0])
+    assert set(run.columns) <= set(SPEC_COLUMNS)  # no true angle or friction in the runs
+    assert main(["diagnose", *map(str, csvs), "--config", "test_stand", "--json", "--no-tracking"]) == 0
+    result = json.loads(capsys.readouterr().out.split("\n", 1)[1])
+    assert result["missing"][:1] == ["encoder_error"]

@@ -16,26 +16,20 @@ stribeck_exponent, bristle_stiffness, bristle_damping, microdamping_velocity
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 
 def _safe_abs_pow(x, exponent):
     """|x|**exponent with finite gradients at x = 0 (for any exponent > 0).
 
-    An exponent of exactly 1 (the usual Stribeck exponent) skips the power: XLA on CPU
-    evaluates pow as a scalar libm call per element (derot bench: ~15 % of a tick).
-    The value is the same either way (pow(a, 1) = a); under vmap with a batched
-    exponent the cond becomes a select of both branches, as before."""
+    As exp(exponent log|x|): XLA on CPU vectorises exp and log but evaluates pow as a
+    scalar libm call per element (derot bench: pow was ~15 % of a tick), and a lax.cond
+    on exponent == 1 inside the time loop costs more than it saves (XLA runs each cond as
+    a separate, unfused computation: ~7 us per call for 256 scenarios, measured with
+    jax.profiler). Relative rounding ~1e-16 against pow."""
     ax = jnp.abs(x)
     positive = ax > 0
-
-    def general(ax):
-        return jnp.where(positive, jnp.where(positive, ax, 1.0) ** exponent, 0.0)
-
-    if jnp.ndim(exponent) == 0:
-        return jax.lax.cond(exponent == 1.0, lambda ax: jnp.where(positive, ax, 0.0), general, ax)
-    return general(ax)
+    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, ax, 1.0))), 0.0)
 
 
 def stribeck_level(levels: dict, v):

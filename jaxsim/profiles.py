@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .plant import Reference
-from .trajectory import OMEGA_EARTH, nasmyth_field_rotation
+from .trajectory import field_rotation_track
 
 
 def _constant(p, t):
@@ -44,14 +44,8 @@ def _chirp(p, t):
 
 
 def _field(p, t):
-    refr = p["refraction"] > 0
-
-    def f_n(ha):
-        return jnp.where(refr, nasmyth_field_rotation(p["dec"], ha, with_refraction=True,
-                                                      pressure_hpa=p["pressure"], temperature_c=p["temperature"]),
-                         nasmyth_field_rotation(p["dec"], ha))
-
-    return f_n(p["ha"] + OMEGA_EARTH * t) - f_n(p["ha"])
+    return field_rotation_track(p["dec"], p["ha"], t, refraction_weight=p["refraction"],
+                                pressure_hpa=p["pressure"], temperature_c=p["temperature"])
 
 
 # name -> (theta function, defaults {param: (value, unit, meaning)})

@@ -49,7 +49,9 @@ def parallactic_angle(dec, ha, lat=ELT_LATITUDE):
     x = jnp.tan(lat) * jnp.cos(dec) - jnp.sin(dec) * jnp.cos(ha)
     north = jnp.tan(lat) * jnp.cos(dec) - jnp.sin(dec) < 0  # transits north of the zenith
     q_south = jnp.arctan2(y, x)
-    q_north = jnp.arctan2(-y, -x) + jnp.pi
+    # North branch atan2(-y, -x) + pi, from the same atan2 (the field profile evaluates this
+    # every plant substep): q_south moved from (-pi, 0] to (pi, 2 pi].
+    q_north = q_south + jnp.where(q_south > 0, 0.0, 2 * jnp.pi)
     return jnp.where(north, q_north, q_south)
 
 
@@ -66,12 +68,47 @@ def refraction(alt, pressure_hpa=750.0, temperature_c=10.0):
 
 
 def nasmyth_field_rotation(dec, ha, lat=ELT_LATITUDE, with_refraction=False, pressure_hpa=750.0,
-                           temperature_c=10.0):
-    """F_N = -q - a at Nasmyth platform A (MICADO), rad. With refraction the apparent altitude."""
+                           temperature_c=10.0, refraction_weight=None):
+    """F_N = -q - a at Nasmyth platform A (MICADO), rad. With refraction the apparent altitude.
+
+    `refraction_weight` (0 or 1, may be traced) instead of `with_refraction`: a + w R(a)."""
     a = altitude(dec, ha, lat)
-    if with_refraction:
+    if refraction_weight is not None:
+        a = a + refraction_weight * refraction(a, pressure_hpa, temperature_c)
+    elif with_refraction:
         a = a + refraction(a, pressure_hpa, temperature_c)
     return -parallactic_angle(dec, ha, lat) - a
+
+
+def _field_angle(sin_dec, cos_dec, sin_ha, cos_ha, lat, refraction_weight, pressure_hpa, temperature_c):
+    """F_N from the sines and cosines of dec and ha (the formulas of altitude/parallactic_angle)."""
+    s = jnp.sin(lat) * sin_dec + jnp.cos(lat) * cos_dec * cos_ha
+    a = jnp.arcsin(jnp.clip(s, -1.0, 1.0))
+    a = a + refraction_weight * refraction(a, pressure_hpa, temperature_c)
+    x = jnp.tan(lat) * cos_dec - sin_dec * cos_ha
+    north = jnp.tan(lat) * cos_dec - sin_dec < 0
+    q_south = jnp.arctan2(sin_ha, x)
+    q = jnp.where(north, q_south + jnp.where(q_south > 0, 0.0, 2 * jnp.pi), q_south)
+    return -q - a
+
+
+def field_rotation_track(dec, ha0, t, lat=ELT_LATITUDE, refraction_weight=0.0, pressure_hpa=750.0,
+                         temperature_c=10.0):
+    """theta(t) = F_N(dec, ha0 + OMEGA_EARTH t) - F_N(dec, ha0), rad: the field profile's angle.
+
+    The same function as the difference of two `nasmyth_field_rotation` calls, arranged for
+    the time loop: sin/cos of the hour angle by angle addition from those of ha0 and of
+    OMEGA_EARTH t. In a batch of scenarios the latter are shared (t is), so a substep costs
+    one arcsin and one atan2 per scenario instead of sines and cosines that XLA on CPU also
+    recomputes in every fused consumer (docs/model.md, performance)."""
+    sin_dec, cos_dec = jnp.sin(dec), jnp.cos(dec)
+    sin_h0, cos_h0 = jnp.sin(ha0), jnp.cos(ha0)
+    wt = OMEGA_EARTH * t
+    sin_w, cos_w = jnp.sin(wt), jnp.cos(wt)
+    sin_h = sin_h0 * cos_w + cos_h0 * sin_w
+    cos_h = cos_h0 * cos_w - sin_h0 * sin_w
+    args = (lat, refraction_weight, pressure_hpa, temperature_c)
+    return _field_angle(sin_dec, cos_dec, sin_h, cos_h, *args) - _field_angle(sin_dec, cos_dec, sin_h0, cos_h0, *args)
 
 
 def zenith_distance(dec, ha, lat=ELT_LATITUDE):

@@ -113,3 +113,20 @@ def test_refraction_raises_the_apparent_altitude_by_the_standard_amount():
     # Proportional to pressure; the ELT's ~750 hPa gives ~74 % of sea level.
     ratio = float(refraction(np.deg2rad(30.0), 750.0, 10.0) / refraction(np.deg2rad(30.0), 1010.0, 10.0))
     assert ratio == pytest.approx(750 / 1010, rel=1e-12)
+
+
+@pytest.mark.parametrize("dec_deg,ha_hours", [(-60, -2.0), (0, 0.3), (20, -1.5)])
+def test_refracted_field_profile_equals_erfa_with_the_refraction_of_the_true_altitude(dec_deg, ha_hours):
+    # The profile's angle-addition form (trajectory.field_rotation_track) against ERFA's q and
+    # altitude plus the refraction formula (itself checked against Bennett above).
+    from jaxsim.trajectory import refraction
+
+    dec, ha0 = np.deg2rad(dec_deg), ha_hours * np.pi / 12
+    t = np.linspace(0.0, 1800.0, 91)
+    p = profile_params("field", dec=dec, ha=ha0, refraction=1.0, pressure=700.0, temperature=2.0)
+    theta = np.asarray(jax.vmap(lambda s: evaluate(PROFILES["field"][0], p, s).theta)(jnp.asarray(t)))
+    ha = ha0 + OMEGA_EARTH * t
+    _, el = erfa.hd2ae(ha, dec, LAT)
+    el_app = el + np.asarray(refraction(jnp.asarray(el), 700.0, 2.0))
+    f_n = -np.unwrap(erfa.hd2pa(ha, dec, LAT)) - el_app
+    assert np.max(np.abs(theta - (f_n - f_n[0]))) < 1e-9

@@ -73,17 +73,53 @@ def same_length(p: dict, *keys: str) -> str | None:
     return None
 
 
-def fourier(theta, cos_coefficients, sin_coefficients):
-    """sum_k a_k cos(k theta) + b_k sin(k theta), k = 1..K."""
-    k = jnp.arange(1, cos_coefficients.shape[-1] + 1, dtype=jnp.result_type(theta))
-    angle = k * theta
-    return jnp.sum(cos_coefficients * jnp.cos(angle) + sin_coefficients * jnp.sin(angle), axis=-1)
+def harmonics(theta, k_max: int):
+    """(cos(k theta), sin(k theta)) for k = 1..k_max, each a list of k_max arrays.
+
+    Two transcendental evaluations whatever k_max: the higher harmonics by the angle-addition
+    recurrence (rounding grows ~k eps, 1e-15 at k = 10). On CPU a sin/cos costs ~20 flops of a
+    multiply-add, and position-dependent friction evaluated 2 x 4 x 2 of them per substep."""
+    c1, s1 = jnp.cos(theta), jnp.sin(theta)
+    cos_k, sin_k = [c1], [s1]
+    for _ in range(k_max - 1):
+        c, s = cos_k[-1], sin_k[-1]
+        cos_k.append(c * c1 - s * s1)
+        sin_k.append(s * c1 + c * s1)
+    return cos_k[:k_max], sin_k[:k_max]
+
+
+def fourier(theta, cos_coefficients, sin_coefficients, basis=None):
+    """sum_k a_k cos(k theta) + b_k sin(k theta), k = 1..K (`basis`: `harmonics(theta, >= K)`, to share)."""
+    k_max = cos_coefficients.shape[-1]
+    if k_max == 0:
+        return jnp.zeros_like(theta)
+    cos_k, sin_k = basis if basis is not None else harmonics(theta, k_max)
+    total = cos_coefficients[..., 0] * cos_k[0] + sin_coefficients[..., 0] * sin_k[0]
+    for k in range(1, k_max):
+        total = total + cos_coefficients[..., k] * cos_k[k] + sin_coefficients[..., k] * sin_k[k]
+    return total
+
+
+_HAT_MAX_SECTORS = 32  # up to this many sectors: hat-function weights instead of a gather
 
 
 def periodic_interp(theta, table):
-    """Linear interpolation of a table of S equal sectors around the circle."""
+    """Linear interpolation of a table of S equal sectors around the circle.
+
+    For small tables as a sum of periodic hat functions (plain arithmetic, which vectorises
+    over a batch of scenarios; a gather with a batched index and table does not, on CPU);
+    the same values as the indexed form below to rounding."""
     s = table.shape[-1]
+    if s == 1:
+        return table[..., 0] * jnp.ones_like(theta)
     x = (theta % (2 * jnp.pi)) / (2 * jnp.pi) * s
+    if s <= _HAT_MAX_SECTORS:
+        total = jnp.zeros_like(x)
+        for j in range(s):
+            d = jnp.abs(x - j)
+            d = jnp.minimum(d, s - d)  # distance around the circle, in sectors
+            total = total + table[..., j] * jnp.maximum(0.0, 1.0 - d)
+        return total
     i = jnp.floor(x)
     frac = x - i
     i0 = i.astype(jnp.int32) % s

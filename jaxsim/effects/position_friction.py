@@ -12,7 +12,7 @@ levels for S equal sectors, linearly interpolated around the circle (a Stribeck
 curve per sector, as the seed recommends).
 """
 
-from .base import Effect, Param, fourier, periodic_interp, same_length
+from .base import Effect, Param, fourier, harmonics, periodic_interp, same_length
 
 _K = 4  # harmonics carried by default
 _S = 8  # sectors carried by default
@@ -36,6 +36,8 @@ class PositionFriction(Effect):
         return (same_length(p, "coulomb_cos", "coulomb_sin") or same_length(p, "stiction_cos", "stiction_sin"))
 
     def friction_levels(self, p, ctx, levels):
-        fc = (1 + fourier(ctx.theta, p["coulomb_cos"], p["coulomb_sin"])) * periodic_interp(ctx.theta, p["sector_coulomb"])
-        fs = (1 + fourier(ctx.theta, p["stiction_cos"], p["stiction_sin"])) * periodic_interp(ctx.theta, p["sector_stiction"])
+        basis = harmonics(ctx.theta, max(p["coulomb_cos"].shape[-1], p["stiction_cos"].shape[-1]))
+        theta = ctx.theta
+        fc = (1 + fourier(theta, p["coulomb_cos"], p["coulomb_sin"], basis)) * periodic_interp(theta, p["sector_coulomb"])
+        fs = (1 + fourier(theta, p["stiction_cos"], p["stiction_sin"], basis)) * periodic_interp(theta, p["sector_stiction"])
         return {**levels, "coulomb": levels["coulomb"] * fc, "stiction": levels["stiction"] * fs}

@@ -13,20 +13,25 @@ scenario of the campaign scenario space (the default sky sweep: declination, hou
 stiction scale, angle-dependent friction harmonics, mesh backlash, pointing error and start delay;
 jaxsim.campaign). On reset the loop runs alone from rest for `pre_roll` s (the start transient); the
 episode is the following `exposure` s, during which the agent adds a compensation torque to the
-classical torque command, before saturation. The plant stays float64 (jaxsim.simulate.closed_loop_tick);
-observations and actions are float32.
+classical torque command, before saturation. By default the episode starts from rest (pre-roll
+one decision, 5 ms): the start transient is where the bearing friction shows (rms over the first 5 s
+of the median of 32 training scenarios: classical 1.76 arcsec, with LuGre compensation 0.33); after
+the campaign's 10 s pre-roll the classical error is down to the 0.01 arcsec sensor-noise floor
+(docs/rl.md). The plant stays float64 (jaxsim.simulate.closed_loop_tick); observations and actions
+are float32.
 
 ## Decision rate
 
 One step = `ticks_per_step` controller periods (default 5 x 1 ms: 200 Hz decisions); the action is
-held over them. Default episode: 1 s pre-roll, then 5 s = 1000 steps (time limit registered as
+held over them. Default episode: 5 ms pre-roll, then 5 s = 1000 steps (time limit registered as
 `max_episode_steps=1000`; the env also truncates when its exposure is over).
 
 ## Action space
 
 `Box(-1, 1, (1,), float32)`: torque a x action_torque, N m at the motor shaft, with action_torque =
-Fs / N = nominal bearing stiction over the total gear ratio (micado: 1700 N m / 4432.8 = 0.3835 N m;
-the motor's limit is 2 N m).
+2 Fs / N = twice the nominal bearing stiction over the total gear ratio (micado: 2 x 1700 N m / 4432.9
+= 0.767 N m; the motor's limit is 2 N m; headroom for the friction draws' +20 % stiction and +-10 %
+angle harmonics).
 
 ## Observation space
 

@@ -49,10 +49,10 @@ def test_spaces_are_float32_and_documented(env):
         assert name.replace("_", " ").split()[0] in envs.derotator.__doc__.lower() or name in envs.derotator.__doc__
 
 
-def test_action_unit_is_stiction_over_ratio(env):
-    # micado: Fs = 1700 N m (nominal bearing stiction), N = 160 x 471/17 = 4432.9
+def test_action_unit_is_twice_the_stiction_over_the_ratio(env):
+    # micado: Fs = 1700 N m (nominal bearing stiction, configs/micado.toml), N = 160 x 471/17 = 4432.9
     ratio = 160 * 471 / 17
-    assert float(env.scales.action_torque) == pytest.approx(1700.0 / ratio, rel=1e-12)
+    assert float(env.scales.action_torque) == pytest.approx(2 * 1700.0 / ratio, rel=1e-12)
 
 
 def test_zero_action_reproduces_the_plain_closed_loop_and_the_reward_formula(env):
@@ -102,7 +102,7 @@ def test_action_adds_its_torque_before_saturation(env):
     noise = tick_noise(env.scenarios.model, env._scenario.key[0], k, np.float64)
     taus = [float(closed_loop_tick(env.scenarios.model, params, "field", pp, integ, carry, k, noise, True,
                                    np.float64(x * float(env.scales.action_torque)))[1].tau_command) for x in (0.0, a)]
-    assert taus[1] - taus[0] == pytest.approx(a * 1700.0 / (160 * 471 / 17), rel=1e-9)
+    assert taus[1] - taus[0] == pytest.approx(a * 2 * 1700.0 / (160 * 471 / 17), rel=1e-9)
     assert abs(taus[1]) < 2.0  # below the motor's 2 N m limit: unsaturated
 
 

@@ -45,6 +45,10 @@ def add_arguments(parser) -> None:
     t.add_argument("--checkpoint-every", type=positive_int, default=None,
                    help="SB3: save a checkpoint every this many environment steps (default steps / 4); "
                         "diffsim: unused")
+    t.add_argument("--compensation", choices=("none", "lugre"), default="none",
+                   help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
+                        "on the model-based LuGre compensation)")
+    t.add_argument("--exposure", type=float, default=5.0, help="s of episode (default 5: 1000 steps of 5 ms)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -66,7 +70,8 @@ def run(args) -> int:
         log = args.out[:-4] + ".csv"
         policy = train_diffsim(args.steps, seed=args.seed, batch=args.envs or 16,
                                learning_rate=args.learning_rate or 3e-3,
-                               env_kwargs={"scenario_seed": args.scenario_seed}, log_csv=log,
+                               env_kwargs={"scenario_seed": args.scenario_seed, "compensation": args.compensation,
+                                           "exposure": args.exposure}, log_csv=log,
                                progress=not args.quiet, command=command)
         save_policy(args.out, policy)
         tr = policy.meta["training"]
@@ -79,6 +84,7 @@ def run(args) -> int:
 
     info = train_sb3(args.algo, args.steps, seed=args.seed, out=args.out, n_envs=args.envs,
                      learning_rate=args.learning_rate, checkpoint_every=args.checkpoint_every,
-                     scenario_seed=args.scenario_seed, progress=not args.quiet, command=command)
+                     scenario_seed=args.scenario_seed, compensation=args.compensation, exposure=args.exposure,
+                     progress=not args.quiet, command=command)
     print(f"{args.algo}: {args.steps} steps in {info['wall_s']} s; wrote {args.out}, {info['log']} and {info['meta']}")
     return 0

@@ -13,7 +13,7 @@ compensation torque every `ticks_per_step` controller periods (zero-order hold i
 Every function takes one scenario; `batched_reset` / `batched_step` are `jax.vmap` of them over
 scenarios with the constants shared, jitted once per shape. Units (docs/rl.md):
 
-- action a in [-1, 1] -> torque a * scales.action_torque (N m at the motor shaft), added to the
+- action a in [-1, 1] -> torque a * scales.action_torque (N m at the motor shaft, 2 Fs / N), added to the
   classical torque command before saturation (`tau_extra` of closed_loop_tick);
 - observation: OBSERVATION below, each quantity divided by its scale, clipped to +-OBS_BOUND;
 - reward of a step: -(mean over its ticks of e^2) / error_scale^2 - action_penalty a^2,
@@ -50,10 +50,11 @@ RUNAWAY_ARCSEC = 3600.0  # |e| beyond this (1 deg), or a non-finite state, termi
 
 # Defaults (docs/rl.md explains each choice)
 TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
-PRE_ROLL = 1.0  # s, classical loop alone from rest before the episode's first observation
+PRE_ROLL = 0.005  # s, classical loop alone from rest before the episode's first observation (one decision)
 EXPOSURE = 5.0  # s, the episode (1000 steps of 5 ms)
 ERROR_SCALE_ARCSEC = 0.05  # reward and position-error unit (5x the 0.01 arcsec sensor-noise floor)
 ACTION_PENALTY = 0.01  # weight of a^2 in the reward
+ACTION_STICTIONS = 2.0  # action unit = this many nominal bearing stictions, referred to the motor (Fs / N)
 ALPHA_SCALE = 1e-7  # rad/s^2: the sky sweep's largest field-rotation acceleration is ~7.5e-8 (measured, docs/rl.md)
 
 
@@ -132,7 +133,9 @@ def make_scales(spec: EnvSpec, params: dict, error_scale_arcsec: float = ERROR_S
                 action_penalty: float = ACTION_PENALTY) -> Scales:
     """The units, from the nominal configuration (docs/rl.md):
 
-    action_torque = Fs / N (nominal bearing stiction referred to the motor: 1700 / 4433 = 0.383 N m on micado);
+    action_torque = 2 Fs / N (twice the nominal bearing stiction referred to the motor: 2 x 1700 / 4432.9 =
+    0.767 N m on micado, below the motor's 2 N m; headroom for the +20 % stiction and +-10 % harmonics of the sky
+    sweep's friction draws);
     error = error_scale_arcsec; velocity = Kp x error (the velocity command of one error unit);
     omega = Stribeck velocity vs; alpha = ALPHA_SCALE; motor_velocity = N vs; torque = Fs / N."""
     from ..mechanics import build_mechanics
@@ -141,7 +144,7 @@ def make_scales(spec: EnvSpec, params: dict, error_scale_arcsec: float = ERROR_S
     f = params["friction"]
     err = jnp.asarray(error_scale_arcsec * ARCSEC)
     return Scales(
-        action_torque=f["stiction"] / ratio,
+        action_torque=ACTION_STICTIONS * f["stiction"] / ratio,
         error=err,
         velocity=params["controller"]["position_gain"] * err,
         omega=f["stribeck_velocity"],

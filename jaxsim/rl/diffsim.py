@@ -47,6 +47,12 @@ def without_quantisation(params: dict) -> dict:
     return {**params, "sensors": sensors}
 
 
+def masked(layers, mask):
+    """The layers with the first layer's rows of unused observation columns zeroed."""
+    (w0, b0), *rest = layers
+    return ((w0 * mask[:, None].astype(w0.dtype), b0), *rest)
+
+
 def episode_loss(spec, scales, const, layers, scenario, state, n_steps: int, window_steps: int):
     """-(mean reward) of one scenario over `n_steps` decisions from `state`, the policy acting."""
     from ..plant import make_integrator
@@ -78,11 +84,11 @@ def batch_loss(spec, scales, const, layers, scenarios, states, n_steps, window_s
 
 
 @partial(jax.jit, static_argnames=("spec", "n_steps", "window_steps", "optimizer"))
-def _update(spec, scales, const, layers, opt_state, scenarios, states, n_steps, window_steps, optimizer):
+def _update(spec, scales, const, layers, opt_state, scenarios, states, mask, n_steps, window_steps, optimizer):
     import optax
 
-    loss, grads = jax.value_and_grad(lambda p: batch_loss(spec, scales, const, p, scenarios, states, n_steps,
-                                                          window_steps))(layers)
+    loss, grads = jax.value_and_grad(lambda p: batch_loss(spec, scales, const, masked(p, mask), scenarios, states,
+                                                          n_steps, window_steps))(layers)
     updates, opt_state = optimizer.update(grads, opt_state, layers)
     return optax.apply_updates(layers, updates), opt_state, loss, optax.global_norm(grads)
 
@@ -96,7 +102,8 @@ def _optimizer(learning_rate: float):
 
 
 def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate: float = 3e-3,
-                  hidden: tuple[int, ...] = (32, 32), window: int = WINDOW, env_kwargs: dict | None = None, log_csv=None,
+                  hidden: tuple[int, ...] = (32, 32), window: int = WINDOW, inputs: tuple[str, ...] | None = None,
+                  env_kwargs: dict | None = None, log_csv=None,
                   progress: bool = True, command: str = "") -> Policy:
     """Train for `iterations` Adam steps; returns the Policy (its meta records the environment and the run)."""
     from tqdm import tqdm
@@ -109,7 +116,13 @@ def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate
     spec = core.make_env_spec(ss.model, env["ticks_per_step"], env["pre_roll"], env["exposure"])
     scales = core.make_scales(spec, ss.constants.params, env["error_scale_arcsec"], env["action_penalty"])
     const = core.Constants(without_quantisation(ss.constants.params), ss.constants.profile)
-    layers = init_mlp(jax.random.PRNGKey(seed), (len(core.OBSERVATION), *hidden, 1))
+    names = [o[0] for o in core.OBSERVATION]
+    inputs = tuple(inputs) if inputs is not None else tuple(names)
+    bad = sorted(set(inputs) - set(names))
+    if bad:
+        raise ValueError(f"unknown observation column '{bad[0]}' (columns: {', '.join(names)})")
+    mask = jnp.asarray([n in inputs for n in names], jnp.float64)
+    layers = masked(init_mlp(jax.random.PRNGKey(seed), (len(names), *hidden, 1)), mask)
     optimizer = _optimizer(float(learning_rate))
     opt_state = optimizer.init(layers)
     rng = np.random.default_rng(seed)
@@ -126,7 +139,7 @@ def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate
         for it in bar:
             scen = ss.inputs(rng.choice(ss.ids, batch))
             states, _ = core.batched_reset(spec, scales, const, scen)
-            layers, opt_state, loss, gnorm = _update(spec, scales, const, layers, opt_state, scen, states,
+            layers, opt_state, loss, gnorm = _update(spec, scales, const, layers, opt_state, scen, states, mask,
                                                      spec.episode_steps, window, optimizer)
             loss, gnorm = float(loss), float(gnorm)
             history.append(loss)
@@ -139,7 +152,8 @@ def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate
             fh.close()
     meta = {"algo": "diffsim", "env": env, "command": command,
             "training": {"iterations": iterations, "seed": seed, "batch": batch, "learning_rate": learning_rate,
-                         "hidden": list(hidden), "window": window, "final_loss": history[-1] if history else None,
+                         "hidden": list(hidden), "window": window, "inputs": list(inputs),
+                         "final_loss": history[-1] if history else None,
                          "first_loss": history[0] if history else None,
                          "wall_s": round(time.perf_counter() - t0, 1)}}
-    return Policy(jax.tree_util.tree_map(lambda x: np.asarray(x), layers), ACTIVATION, OUTPUT, meta)
+    return Policy(jax.tree_util.tree_map(lambda x: np.asarray(x), masked(layers, mask)), ACTIVATION, OUTPUT, meta)

@@ -73,9 +73,12 @@ def initial_states(spec, const, scenarios):
     return jax.vmap(lambda s: _initial(spec, const, s))(scenarios)
 
 
-@partial(jax.jit, static_argnames=("spec", "activation", "output", "n", "active", "restart"))
+@partial(jax.jit, static_argnames=("spec", "activation", "output", "n"))
 def run_segment(spec, scales, const, scenarios, states, layers, activation, output, n, active, restart):
-    """`n` decisions of every scenario; returns (states, sum of a^2 per scenario)."""
+    """`n` decisions of every scenario; returns (states, sum of a^2 per scenario).
+
+    `active` (traced bool): the policy acts (else action 0; no policy: `layers` empty); `restart`
+    (traced bool): the error statistics restart first (the exposure's start)."""
     from ..plant import make_integrator
     from ..simulate import initial_summary
 
@@ -83,12 +86,15 @@ def run_segment(spec, scales, const, scenarios, states, layers, activation, outp
         params, pp = core.scenario_params(const, s)
         integ = make_integrator(spec.model, params)
         dtype = jnp.result_type(params["load"]["inertia"])
-        if restart:
-            st = st._replace(carry=st.carry._replace(summary=initial_summary(dtype)))
+        fresh = initial_summary(dtype)
+        summary = jax.tree_util.tree_map(lambda f, old: jnp.where(restart, f, old), fresh, st.carry.summary)
+        st = st._replace(carry=st.carry._replace(summary=summary))
 
         def body(st, _):
-            if active:
-                a = apply_policy(layers, activation, output, core.observe(scales, integ.mech.ratio, st.row))
+            if layers:
+                # the float32 observation the environment hands an agent, in float64
+                obs = core.observe(scales, integ.mech.ratio, st.row).astype(jnp.float32).astype(dtype)
+                a = jnp.where(active, apply_policy(layers, activation, output, obs), 0.0)
             else:
                 a = jnp.zeros((), dtype)
             carry, row, _ = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
@@ -142,11 +148,11 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
         pad = lanes - len(block) if len(ids) > lanes else 0
         rows = np.concatenate([block, np.full(pad, block[0])]) if pad else block
         scen = ss.inputs(rows)
-        states = initial_states(spec, ss.constants, scen)
+        states = initial_states(core._step_key(spec), ss.constants, scen)
         a2 = jnp.zeros(len(rows))
         for n, active, restart in phases:
-            states, s = run_segment(spec, scales, ss.constants, scen, states, layers, act, out, n,
-                                    bool(active and comp.policy), restart)
+            states, s = run_segment(core._step_key(spec), scales, ss.constants, scen, states, layers, act, out, n,
+                                    np.bool_(active and comp.policy is not None), np.bool_(restart))
             a2 = a2 + s
             if progress:
                 jax.block_until_ready(a2)
@@ -177,7 +183,8 @@ def _episode_returns(spec, scales, const, scenarios, layers, activation, output)
         integ = make_integrator(spec.model, params)
 
         def body(st, _):
-            a = apply_policy(layers, activation, output, core.observe(scales, integ.mech.ratio, st.row))
+            obs = core.observe(scales, integ.mech.ratio, st.row).astype(jnp.float32).astype(st.row.omega_ref.dtype)
+            a = apply_policy(layers, activation, output, obs)
             carry, row, s2 = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
                                           spec.ticks_per_step)
             return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), \
@@ -191,7 +198,7 @@ def _episode_returns(spec, scales, const, scenarios, layers, activation, output)
 
 def episode_returns(policy: Policy, scenario_set, ids, env: dict | None = None) -> np.ndarray:
     """Undiscounted return of one environment episode per scenario (rows `ids` of `scenario_set`), the policy
-    acting on the float64 observation (batched; the environment itself hands it float32)."""
+    acting on the environment's float32 observation (batched)."""
     env = {**policy.meta.get("env", {}), **(env or {})}
     spec = core.make_env_spec(scenario_set.model, env.get("ticks_per_step", core.TICKS_PER_STEP),
                               env.get("pre_roll", core.PRE_ROLL), env.get("exposure", core.EXPOSURE))

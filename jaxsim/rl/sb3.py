@@ -19,8 +19,8 @@ from .scenarios import TRAIN_SCENARIOS
 
 
 def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = None, learning_rate: float | None = None,
-              checkpoint_every: int | None = None, scenario_seed: int = 1, progress: bool = True,
-              command: str = "") -> dict:
+              checkpoint_every: int | None = None, scenario_seed: int = 1, compensation: str = "none",
+              exposure: float = core.EXPOSURE, progress: bool = True, command: str = "") -> dict:
     import torch
     from stable_baselines3 import PPO, SAC, TD3
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -31,16 +31,16 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
 
     torch.set_num_threads(1)  # XLA has the other core
     n_envs = n_envs or (64 if algo == "ppo" else 16)
-    env_kwargs = {"ticks_per_step": core.TICKS_PER_STEP, "pre_roll": core.PRE_ROLL, "exposure": core.EXPOSURE,
+    env_kwargs = {"ticks_per_step": core.TICKS_PER_STEP, "pre_roll": core.PRE_ROLL, "exposure": exposure,
                   "error_scale_arcsec": core.ERROR_SCALE_ARCSEC, "action_penalty": core.ACTION_PENALTY,
-                  "compensation": "none", "scenario_seed": scenario_seed, "n_scenarios": TRAIN_SCENARIOS,
+                  "compensation": compensation, "scenario_seed": scenario_seed, "n_scenarios": TRAIN_SCENARIOS,
                   "campaign": None}
     vec = VecMonitor(SB3VecEnv(DerotatorVectorEnv(n_envs, **{k: v for k, v in env_kwargs.items()})))
     kw = {"seed": seed, "verbose": 0, "device": "cpu"}
     if learning_rate is not None:
         kw["learning_rate"] = learning_rate
     if algo == "ppo":
-        model = PPO("MlpPolicy", vec, n_steps=max(8, 2048 // n_envs), batch_size=256,
+        model = PPO("MlpPolicy", vec, n_steps=max(8, min(2048, steps) // n_envs), batch_size=256,
                     policy_kwargs={"net_arch": [64, 64]}, **kw)
     elif algo == "sac":
         model = SAC("MlpPolicy", vec, buffer_size=200_000, learning_starts=min(2000, steps // 4), batch_size=256,

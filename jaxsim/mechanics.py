@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 
 
@@ -55,10 +54,6 @@ def matvec(A, x):
     """A @ x for the small (n <= 4) matrices of the drive train, written elementwise:
     XLA fuses it with its neighbours, where a dot would be a separate kernel per
     product (derot bench: the 16 products per tick were a fifth of its time)."""
-    # The barrier materialises x first: otherwise XLA fuses x's producers (friction, bristle
-    # update: exp, log, divisions) into the product and recomputes them for each of the n^2
-    # elements (seen in the optimised HLO as one multiply-reduce fusion taking ~40 % of a tick).
-    x = jax.lax.optimization_barrier(x)
     return jnp.sum(A * x[..., None, :], axis=-1)
 
 

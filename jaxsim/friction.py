@@ -75,6 +75,14 @@ def _phi_psi(x):
     return phi, psi
 
 
+def _phi_psi_exp(x):
+    """(_phi(x), _psi(x), exp(-x)), the exponential as 1 + expm1(-x) from the same expm1
+    (absolute error ~1e-16 where exp(-x) is tiny; it multiplies z, so harmless): one
+    transcendental call instead of two, each ~a tenth of a substep's cost on CPU."""
+    phi, psi = _phi_psi(x)
+    return phi, psi, 1.0 + jnp.expm1(-x)
+
+
 class BristleStep:
     """Exact bristle update over a step h with the relaxation rate frozen at v_n.
 
@@ -94,8 +102,7 @@ class BristleStep:
         # No dry friction (g = 0, allowed by the schema): the bristles relax at once.
         a = jnp.where(g > 0, sigma0 * jnp.abs(v_n) / jnp.where(g > 0, g, 1.0), jnp.inf)
         x = a * h
-        self.E = jnp.exp(-x)
-        self.phi, psi = _phi_psi(x)
+        self.phi, psi, self.E = _phi_psi_exp(x)
         self.h = h
         self.z = z
         self.T0 = sigma0 * self.phi * z + sigma1 * (self.E - 1.0) * z / h

@@ -40,6 +40,34 @@ class Reference(NamedTuple):
     alpha: jnp.ndarray  # rad/s^2
 
 
+def interpolate_reference(r0: Reference, r1: Reference, T, s: float) -> Reference:
+    """The reference at t0 + s T (0 < s < 1, a Python number) from its values at t0 and t0 + T:
+    quintic Hermite interpolation of (theta, omega, alpha) at both ends.
+
+    The plant substeps need the reference inside a controller period only to split the
+    motion into rigid reference motion + error state (q = r theta + dq); any smooth
+    function through the tick values gives the same physical motion up to the integration
+    error. Interpolation error: ~(w T)^6 / 46 080 relative for a sine of angular frequency
+    w, 2e-8 for a 50 Hz chirp at 1 kHz, below float64 rounding for field tracks (hours).
+    It replaces exact evaluations of the profile (the field track's atan2/arcsin are scalar
+    library calls on CPU) at the substep points."""
+    s2, s3, s4, s5 = s * s, s**3, s**4, s**5
+    # Hermite basis on [0, 1] (H0 + H3 = 1) and its derivative, with constant weights for fixed s.
+    h1, h2 = s - 6 * s3 + 8 * s4 - 3 * s5, 0.5 * (s2 - 3 * s3 + 3 * s4 - s5)
+    h3, h4, h5 = 10 * s3 - 15 * s4 + 6 * s5, -4 * s3 + 7 * s4 - 3 * s5, 0.5 * (s3 - 2 * s4 + s5)
+    d1, d2 = 1 - 18 * s2 + 32 * s3 - 15 * s4, 0.5 * (2 * s - 9 * s2 + 12 * s3 - 5 * s4)
+    d3, d4, d5 = 30 * s2 - 60 * s3 + 30 * s4, -12 * s2 + 28 * s3 - 15 * s4, 0.5 * (3 * s2 - 8 * s3 + 5 * s4)
+    dd1, dd2 = -36 * s + 96 * s2 - 60 * s3, 0.5 * (2 - 18 * s + 36 * s2 - 20 * s3)
+    dd3, dd4, dd5 = 60 * s - 180 * s2 + 120 * s3, -24 * s + 84 * s2 - 60 * s3, 0.5 * (6 * s - 24 * s2 + 20 * s3)
+    dtheta = r1.theta - r0.theta  # small: kept apart from the absolute angle (float32 runs)
+    theta = r0.theta + (h1 * T * r0.omega + h2 * T * T * r0.alpha + h3 * dtheta + h4 * T * r1.omega
+                        + h5 * T * T * r1.alpha)
+    omega = (d1 * T * r0.omega + d2 * T * T * r0.alpha + d3 * dtheta + d4 * T * r1.omega + d5 * T * T * r1.alpha) / T
+    alpha = (dd1 * T * r0.omega + dd2 * T * T * r0.alpha + dd3 * dtheta + dd4 * T * r1.omega
+             + dd5 * T * T * r1.alpha) / (T * T)
+    return Reference(theta, omega, alpha)
+
+
 class Integrator(NamedTuple):
     """Per-scenario constants of the substep, computed once before the time loop."""
 
@@ -153,6 +181,13 @@ class Measurement(NamedTuple):
     torque: jnp.ndarray  # measured motor torque, N m
 
 
+def _mod(x, step):
+    """x mod step in [0, step), as x - step floor(x / step): vectorised arithmetic, where jnp.mod
+    is a scalar fmod call per element on CPU (~30 ns each, two per tick: 60 ns a scenario-step).
+    Differs from fmod by rounding of x (1e-16 rad), which moves a quantiser edge by as much."""
+    return x - step * jnp.floor(x / step)
+
+
 def _quantise(offset, value, step):
     """Quantise offset + value to `step`, return it minus offset (step 0: none).
 
@@ -178,9 +213,9 @@ def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Refe
         reading = reading + sensors["encoder_noise"] * noise[0]
         torque = torque + sensors["torque_noise"] * noise[1]
     res = sensors["encoder_resolution"]
-    reading = _quantise(jnp.mod(ref.theta, jnp.where(res > 0, res, 1.0)), reading, res)
+    reading = _quantise(_mod(ref.theta, jnp.where(res > 0, res, 1.0)), reading, res)
     counts = sensors["motor_encoder_counts"]
     step_m = jnp.where(counts > 0, 2 * jnp.pi / jnp.where(counts > 0, counts, 1.0), 0.0)
     motor_abs_ref = mech.ratio * ref.theta
-    motor = _quantise(jnp.mod(motor_abs_ref, jnp.where(step_m > 0, step_m, 1.0)), dot(mech.motor, state.dq), step_m)
+    motor = _quantise(_mod(motor_abs_ref, jnp.where(step_m > 0, step_m, 1.0)), dot(mech.motor, state.dq), step_m)
     return Measurement(position_error=-reading, motor_offset=motor, torque=torque)

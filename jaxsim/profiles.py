@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .plant import Reference
-from .trajectory import field_rotation_track
+from .trajectory import field_rotation_track, field_track_constants
 
 
 def _constant(p, t):
@@ -45,7 +45,27 @@ def _chirp(p, t):
 
 def _field(p, t):
     return field_rotation_track(p["dec"], p["ha"], t, refraction_weight=p["refraction"],
-                                pressure_hpa=p["pressure"], temperature_c=p["temperature"])
+                                pressure_hpa=p["pressure"], temperature_c=p["temperature"],
+                                constants=p.get(_FIELD_CONSTANTS))
+
+
+_FIELD_CONSTANTS = "_track"  # key of the per-track constants `prepare` adds
+
+
+def _prepare_field(p):
+    c = field_track_constants(p["dec"], p["ha"], refraction_weight=p["refraction"], pressure_hpa=p["pressure"],
+                              temperature_c=p["temperature"])
+    return {**p, _FIELD_CONSTANTS: c}
+
+
+# Optional per-profile preparation: constants of a track computed once, before a time loop
+# (jaxsim.simulate.run_ticks), instead of in every substep. The angle is the same either way.
+_PREPARE = {"field": _prepare_field}
+
+
+def prepare(name: str, p: dict) -> dict:
+    """`p` with the constants of profile `name` that do not change along the track added."""
+    return _PREPARE[name](p) if name in _PREPARE else p
 
 
 # name -> (theta function, defaults {param: (value, unit, meaning)})

@@ -19,8 +19,8 @@ import jax.numpy as jnp
 
 from .controller import ControllerState, controller_step, initial_controller_state
 from .mechanics import dot
-from .plant import PlantState, Reference, initial_state, make_integrator, measure, plant_substep
-from .profiles import PROFILES, evaluate
+from .plant import PlantState, Reference, initial_state, interpolate_reference, make_integrator, measure, plant_substep
+from .profiles import PROFILES, evaluate, prepare
 
 
 class Trace(NamedTuple):
@@ -116,9 +116,17 @@ def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, 
     s = state
     r0 = ref
     friction = jnp.zeros((), dtype)
+    # The reference exactly at the end of the period (the next tick's, which the controller
+    # sees), interpolated at the substep points between (plant.interpolate_reference).
+    ref_end = evaluate(theta_fn, profile_p, t + T)
+    # Materialised once: XLA on CPU would otherwise fuse the profile (atan2, arcsin: scalar
+    # library calls) into each consumer and evaluate it several times per tick (field track
+    # with per-scenario dec/ha: 190 instead of 45 ns per scenario-step, jax.profiler A/B).
+    ref_end = Reference(*jax.lax.optimization_barrier(tuple(ref_end)))
     for j in range(model.substeps):
         t0 = t + j * integ.h
-        r1 = evaluate(theta_fn, profile_p, t + (j + 1) * integ.h)
+        last = j == model.substeps - 1
+        r1 = ref_end if last else interpolate_reference(ref, ref_end, T, (j + 1) / model.substeps)
         s, friction = plant_substep(model, params, integ, s, tau_cmd, t0, r0, r1)
         r0 = r1
     encoder_error = meas.position_error
@@ -165,6 +173,7 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
     campaigns) call this repeatedly; the result equals one long call."""
     dtype = jnp.result_type(params["load"]["inertia"])
     integ = make_integrator(model, params)
+    profile_p = prepare(profile, profile_p)  # track constants once, not per substep
 
     def tick(carry, x):
         k, noise = x if model.noise else (x, _tick_noise(model, key, x, dtype))

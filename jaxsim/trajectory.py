@@ -92,23 +92,36 @@ def _field_angle(sin_dec, cos_dec, sin_ha, cos_ha, lat, refraction_weight, press
     return -q - a
 
 
+def field_track_constants(dec, ha0, lat=ELT_LATITUDE, refraction_weight=0.0, pressure_hpa=750.0,
+                          temperature_c=10.0) -> dict:
+    """What `field_rotation_track` needs that does not change along a track (computed once)."""
+    c = {"sin_dec": jnp.sin(dec), "cos_dec": jnp.cos(dec), "sin_ha0": jnp.sin(ha0), "cos_ha0": jnp.cos(ha0),
+         "lat": jnp.asarray(lat), "refraction_weight": refraction_weight, "pressure": pressure_hpa,
+         "temperature": temperature_c}
+    c["f_n0"] = _field_angle(c["sin_dec"], c["cos_dec"], c["sin_ha0"], c["cos_ha0"], c["lat"], refraction_weight,
+                             pressure_hpa, temperature_c)
+    return c
+
+
 def field_rotation_track(dec, ha0, t, lat=ELT_LATITUDE, refraction_weight=0.0, pressure_hpa=750.0,
-                         temperature_c=10.0):
+                         temperature_c=10.0, constants: dict | None = None):
     """theta(t) = F_N(dec, ha0 + OMEGA_EARTH t) - F_N(dec, ha0), rad: the field profile's angle.
 
     The same function as the difference of two `nasmyth_field_rotation` calls, arranged for
     the time loop: sin/cos of the hour angle by angle addition from those of ha0 and of
-    OMEGA_EARTH t. In a batch of scenarios the latter are shared (t is), so a substep costs
-    one arcsin and one atan2 per scenario instead of sines and cosines that XLA on CPU also
-    recomputes in every fused consumer (docs/model.md, performance)."""
-    sin_dec, cos_dec = jnp.sin(dec), jnp.cos(dec)
-    sin_h0, cos_h0 = jnp.sin(ha0), jnp.cos(ha0)
+    OMEGA_EARTH t, and F_N(ha0) from `constants` (`field_track_constants`, computed once per
+    track) when given. In a batch of scenarios sin/cos(OMEGA_EARTH t) are shared (t is), so a
+    substep costs one arcsin and one atan2 per scenario: on CPU XLA evaluates those (and pow)
+    as scalar calls, where it vectorises exp, sin and cos (docs/model.md, performance)."""
+    c = constants if constants is not None else field_track_constants(dec, ha0, lat, refraction_weight,
+                                                                       pressure_hpa, temperature_c)
     wt = OMEGA_EARTH * t
     sin_w, cos_w = jnp.sin(wt), jnp.cos(wt)
-    sin_h = sin_h0 * cos_w + cos_h0 * sin_w
-    cos_h = cos_h0 * cos_w - sin_h0 * sin_w
-    args = (lat, refraction_weight, pressure_hpa, temperature_c)
-    return _field_angle(sin_dec, cos_dec, sin_h, cos_h, *args) - _field_angle(sin_dec, cos_dec, sin_h0, cos_h0, *args)
+    sin_h = c["sin_ha0"] * cos_w + c["cos_ha0"] * sin_w
+    cos_h = c["cos_ha0"] * cos_w - c["sin_ha0"] * sin_w
+    f_n = _field_angle(c["sin_dec"], c["cos_dec"], sin_h, cos_h, c["lat"], c["refraction_weight"], c["pressure"],
+                       c["temperature"])
+    return f_n - c["f_n0"]
 
 
 def zenith_distance(dec, ha, lat=ELT_LATITUDE):

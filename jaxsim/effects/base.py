@@ -112,7 +112,8 @@ def periodic_interp(theta, table):
     s = table.shape[-1]
     if s == 1:
         return table[..., 0] * jnp.ones_like(theta)
-    x = (theta % (2 * jnp.pi)) / (2 * jnp.pi) * s
+    turns = theta / (2 * jnp.pi)
+    x = (turns - jnp.floor(turns)) * s  # position in sectors, [0, s]; not %: a scalar fmod call on CPU
     if s <= _HAT_MAX_SECTORS:
         total = jnp.zeros_like(x)
         for j in range(s):
@@ -120,6 +121,7 @@ def periodic_interp(theta, table):
             d = jnp.minimum(d, s - d)  # distance around the circle, in sectors
             total = total + table[..., j] * jnp.maximum(0.0, 1.0 - d)
         return total
+    x = jnp.minimum(x, s * (1 - 1e-16))  # turns - floor(turns) may round up to 1
     i = jnp.floor(x)
     frac = x - i
     i0 = i.astype(jnp.int32) % s

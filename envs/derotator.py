@@ -41,10 +41,10 @@ angle harmonics).
 |---|---|---|
 | 0 | position error theta_ref - band encoder | error_scale = 0.05 arcsec (2.42e-7 rad) |
 | 1 | velocity error omega_ref - motor-encoder velocity / N | Kp x error_scale = 4.85e-6 rad/s |
-| 2 | reference velocity omega_ref | Stribeck velocity vs = 6.15e-3 rad/s |
+| 2 | reference velocity omega_ref | 1e-4 rad/s (field-rotation rates of the sky sweep: ~1e-4) |
 | 3 | reference acceleration alpha_ref | 1e-7 rad/s^2 |
 | 4, 5 | sin, cos of the bearing angle (encoder; 0 at the track's start) | 1 |
-| 6 | motor-encoder velocity (motor shaft) | N vs = 27.3 rad/s |
+| 6 | motor-encoder velocity (motor shaft) | N x 1e-4 rad/s = 0.443 rad/s |
 | 7 | classical torque command (command less the action's torque, motor shaft) | Fs / N = 0.3835 N m |
 
 All are taken at the last controller tick of the step.

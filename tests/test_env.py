@@ -75,7 +75,7 @@ def test_zero_action_reproduces_the_plain_closed_loop_and_the_reward_formula(env
         assert step_info["error_rms_arcsec"] == pytest.approx(np.sqrt(np.mean(window**2)) / ARCSEC, rel=1e-9)
         assert obs[0] == pytest.approx(np.clip(window[-1] / err, -10, 10), rel=1e-6)
         omega = np.asarray(tr.omega_ref)[n_pre + (j + 1) * k - 1]
-        assert obs[2] == pytest.approx(omega / 6.15e-3, rel=1e-6)  # omega_ref / Stribeck velocity
+        assert obs[2] == pytest.approx(omega / 1e-4, rel=1e-6)  # omega_ref / 1e-4 rad/s
         tau = np.asarray(tr.tau_command)[n_pre + (j + 1) * k - 1]
         assert obs[7] == pytest.approx(np.clip(tau / float(env.scales.torque), -10, 10), rel=1e-5)
         assert not term and not trunc

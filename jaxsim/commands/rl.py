@@ -49,6 +49,9 @@ def add_arguments(parser) -> None:
                    help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
                         "on the model-based LuGre compensation)")
     t.add_argument("--exposure", type=float, default=5.0, help="s of episode (default 5: 1000 steps of 5 ms)")
+    t.add_argument("--validate-every", type=nonnegative_int, default=25,
+                   help="diffsim: measure the environment return on 32 fixed training scenarios every this many "
+                        "iterations and keep the best policy (default 25; 0: off, the last policy)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -72,6 +75,7 @@ def run(args) -> int:
                                learning_rate=args.learning_rate or 3e-3,
                                env_kwargs={"scenario_seed": args.scenario_seed, "compensation": args.compensation,
                                            "exposure": args.exposure}, log_csv=log,
+                               validate_every=args.validate_every,
                                progress=not args.quiet, command=command)
         save_policy(args.out, policy)
         tr = policy.meta["training"]

@@ -56,6 +56,8 @@ ERROR_SCALE_ARCSEC = 0.05  # reward and position-error unit (5x the 0.01 arcsec 
 ACTION_PENALTY = 0.01  # weight of a^2 in the reward
 ACTION_STICTIONS = 2.0  # action unit = this many nominal bearing stictions, referred to the motor (Fs / N)
 ALPHA_SCALE = 1e-7  # rad/s^2: the sky sweep's largest field-rotation acceleration is ~7.5e-8 (measured, docs/rl.md)
+OMEGA_SCALE = 1e-4  # rad/s: field-rotation rates of the sky sweep are ~1e-4 (median of 32 tracks 9.9e-5, largest
+# 2.3e-4; measured, docs/rl.md), 60x below the Stribeck velocity: scaled by vs they would hide the sign in 0.016
 
 
 class EnvSpec(NamedTuple):
@@ -137,7 +139,7 @@ def make_scales(spec: EnvSpec, params: dict, error_scale_arcsec: float = ERROR_S
     0.767 N m on micado, below the motor's 2 N m; headroom for the +20 % stiction and +-10 % harmonics of the sky
     sweep's friction draws);
     error = error_scale_arcsec; velocity = Kp x error (the velocity command of one error unit);
-    omega = Stribeck velocity vs; alpha = ALPHA_SCALE; motor_velocity = N vs; torque = Fs / N."""
+    omega = OMEGA_SCALE; alpha = ALPHA_SCALE; motor_velocity = N OMEGA_SCALE; torque = Fs / N."""
     from ..mechanics import build_mechanics
 
     ratio = build_mechanics(spec.model.structure, params).ratio
@@ -147,9 +149,9 @@ def make_scales(spec: EnvSpec, params: dict, error_scale_arcsec: float = ERROR_S
         action_torque=ACTION_STICTIONS * f["stiction"] / ratio,
         error=err,
         velocity=params["controller"]["position_gain"] * err,
-        omega=f["stribeck_velocity"],
+        omega=jnp.asarray(OMEGA_SCALE),
         alpha=jnp.asarray(ALPHA_SCALE),
-        motor_velocity=ratio * f["stribeck_velocity"],
+        motor_velocity=ratio * OMEGA_SCALE,
         torque=f["stiction"] / ratio,
         action_penalty=jnp.asarray(action_penalty),
     )

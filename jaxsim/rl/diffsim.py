@@ -36,6 +36,8 @@ from .scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
 
 WINDOW = 40  # decisions (0.2 s) per truncated-backpropagation window: the gradient through the stick-slip
 # closed loop grows without bound over whole episodes (measured: global norm 1e74 after 5 Adam steps at 1000)
+VALIDATION = 32  # fixed training-set scenarios of the early stopping
+VALIDATION_SEED = 12345  # generator choosing them
 ACTIVATION = "tanh"
 OUTPUT = "tanh"
 
@@ -94,19 +96,27 @@ def _update(spec, scales, const, layers, opt_state, scenarios, states, mask, n_s
 
 
 @cache
-def _optimizer(learning_rate: float):
-    """One object per learning rate: the jitted update is keyed on it (a new chain would recompile)."""
+def _optimizer(learning_rate: float, iterations: int):
+    """Adam, cosine-decayed learning rate, global norm clipped to 1. One object per (rate, length): the jitted
+    update is keyed on it (a new chain would recompile)."""
     import optax
 
-    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate))
+    schedule = optax.cosine_decay_schedule(learning_rate, max(1, iterations), alpha=0.05)
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
 
 
 def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate: float = 3e-3,
                   hidden: tuple[int, ...] = (32, 32), window: int = WINDOW, inputs: tuple[str, ...] | None = None,
-                  env_kwargs: dict | None = None, log_csv=None,
+                  env_kwargs: dict | None = None, log_csv=None, validate_every: int = 0, validation: int = VALIDATION,
                   progress: bool = True, command: str = "") -> Policy:
-    """Train for `iterations` Adam steps; returns the Policy (its meta records the environment and the run)."""
+    """Train for `iterations` Adam steps; returns the Policy (its meta records the environment and the run).
+
+    With `validate_every` > 0 the policy's environment return (the real plant, quantisation on) is
+    measured every that many iterations (and at the start and the end) on `validation` fixed
+    training-set scenarios, and the best policy is returned (early stopping on that set)."""
     from tqdm import tqdm
+
+    from .evaluate import episode_returns
 
     env = {"ticks_per_step": core.TICKS_PER_STEP, "pre_roll": core.PRE_ROLL, "exposure": core.EXPOSURE,
            "error_scale_arcsec": core.ERROR_SCALE_ARCSEC, "action_penalty": core.ACTION_PENALTY,
@@ -123,7 +133,7 @@ def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate
         raise ValueError(f"unknown observation column '{bad[0]}' (columns: {', '.join(names)})")
     mask = jnp.asarray([n in inputs for n in names], jnp.float64)
     layers = masked(init_mlp(jax.random.PRNGKey(seed), (len(names), *hidden, 1)), mask)
-    optimizer = _optimizer(float(learning_rate))
+    optimizer = _optimizer(float(learning_rate), int(iterations))
     opt_state = optimizer.init(layers)
     rng = np.random.default_rng(seed)
     writer = None
@@ -131,11 +141,26 @@ def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate
         Path(log_csv).parent.mkdir(parents=True, exist_ok=True)
         fh = open(log_csv, "w", newline="")  # noqa: SIM115 (closed below)
         writer = csv.writer(fh)
-        writer.writerow(["iteration", "loss", "grad_norm", "wall_s"])
+        writer.writerow(["iteration", "loss", "grad_norm", "wall_s", "validation_return"])
     t0 = time.perf_counter()
     history = []
+    val_ids = np.random.default_rng(VALIDATION_SEED).choice(ss.ids, min(validation, len(ss.ids)), replace=False)
+    best = (-np.inf, layers, 0)
+    val_history = []
+
+    def validate(it):
+        nonlocal best
+        pol = Policy(masked(layers, mask), ACTIVATION, OUTPUT, {"env": env})
+        r = float(np.mean(episode_returns(pol, ss, val_ids)))
+        val_history.append([it, r])
+        if r > best[0]:
+            best = (r, layers, it)
+        return r
+
     bar = tqdm(range(iterations), desc="diffsim", unit="it", disable=not progress)
     try:
+        if validate_every:
+            validate(0)
         for it in bar:
             scen = ss.inputs(rng.choice(ss.ids, batch))
             states, _ = core.batched_reset(spec, scales, const, scen)
@@ -144,16 +169,25 @@ def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate
             loss, gnorm = float(loss), float(gnorm)
             history.append(loss)
             bar.set_postfix(loss=f"{loss:.4g}", grad=f"{gnorm:.3g}")
+            val = ""
+            if validate_every and ((it + 1) % validate_every == 0 or it + 1 == iterations):
+                val = validate(it + 1)
+                bar.set_postfix(loss=f"{loss:.4g}", grad=f"{gnorm:.3g}", val=f"{val:.4g}")
             if writer:
-                writer.writerow([it, loss, gnorm, round(time.perf_counter() - t0, 3)])
+                writer.writerow([it, loss, gnorm, round(time.perf_counter() - t0, 3), val])
+                fh.flush()
     finally:
         bar.close()
         if writer:
             fh.close()
+    if validate_every:
+        layers = best[1]
     meta = {"algo": "diffsim", "env": env, "command": command,
             "training": {"iterations": iterations, "seed": seed, "batch": batch, "learning_rate": learning_rate,
                          "hidden": list(hidden), "window": window, "inputs": list(inputs),
                          "final_loss": history[-1] if history else None,
                          "first_loss": history[0] if history else None,
-                         "wall_s": round(time.perf_counter() - t0, 1)}}
+                         "wall_s": round(time.perf_counter() - t0, 1),
+                         "validation": {"scenarios": len(val_ids), "seed": VALIDATION_SEED, "every": validate_every,
+                                        "returns": val_history, "best_iteration": best[2]} if validate_every else None}}
     return Policy(jax.tree_util.tree_map(lambda x: np.asarray(x), masked(layers, mask)), ACTIVATION, OUTPUT, meta)

@@ -19,7 +19,6 @@ A scenario passes with: finite, no tick at the motor's torque limit, rms <= 2 ar
 from __future__ import annotations
 
 import dataclasses
-import math
 from functools import partial
 
 import jax
@@ -74,11 +73,12 @@ def initial_states(spec, const, scenarios):
 
 
 @partial(jax.jit, static_argnames=("spec", "activation", "output", "n"))
-def run_segment(spec, scales, const, scenarios, states, layers, activation, output, n, active, restart):
-    """`n` decisions of every scenario; returns (states, sum of a^2 per scenario).
+def run_segment(spec, scales, const, scenarios, states, layers, activation, output, n, engage, pre):
+    """`n` decisions of every scenario; returns (states, sum of a^2 per scenario over the engaged decisions).
 
-    `active` (traced bool): the policy acts (else action 0; no policy: `layers` empty); `restart`
-    (traced bool): the error statistics restart first (the exposure's start)."""
+    Decision d (counted from t = 0 in `EnvState.step`) is the policy's from d >= `engage` on (else action 0;
+    no policy: `layers` empty); the error statistics restart before decision `pre` (the exposure's start).
+    Both are traced, so one compilation serves every phase."""
     from ..plant import make_integrator
     from ..simulate import initial_summary
 
@@ -87,14 +87,16 @@ def run_segment(spec, scales, const, scenarios, states, layers, activation, outp
         integ = make_integrator(spec.model, params)
         dtype = jnp.result_type(params["load"]["inertia"])
         fresh = initial_summary(dtype)
-        summary = jax.tree_util.tree_map(lambda f, old: jnp.where(restart, f, old), fresh, st.carry.summary)
-        st = st._replace(carry=st.carry._replace(summary=summary))
 
         def body(st, _):
+            restart = st.step == pre
+            summary = jax.tree_util.tree_map(lambda f, old: jnp.where(restart, f, old), fresh, st.carry.summary)
+            st = st._replace(carry=st.carry._replace(summary=summary))
             if layers:
                 # the float32 observation the environment hands an agent, in float64
                 obs = core.observe(scales, integ.mech.ratio, st.row).astype(jnp.float32).astype(dtype)
-                a = jnp.where(active, apply_policy(layers, activation, output, obs), 0.0)
+                a = apply_policy(layers, activation, output, obs).astype(jnp.float32).astype(dtype)  # float32 action
+                a = jnp.where(st.step >= engage, a, 0.0)
             else:
                 a = jnp.zeros((), dtype)
             carry, row, _ = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
@@ -107,17 +109,22 @@ def run_segment(spec, scales, const, scenarios, states, layers, activation, outp
     return jax.vmap(one)(scenarios, states)
 
 
-def _phases(engage: int, pre: int, exp: int) -> list[tuple[int, bool, bool]]:
-    """(decisions, policy active, restart statistics first) per jitted call."""
-    g = math.gcd(math.gcd(engage, pre - engage), exp) if engage else math.gcd(pre, exp)
-    seg = max(d for d in range(1, min(g, SEGMENT_MAX) + 1) if g % d == 0)
-    out = []
-    for length, active, restart in ((engage, False, False), (pre - engage, True, False), (exp, True, True)):
-        done = 0
-        while done < length:
-            out.append((seg, active, restart and done == 0))
-            done += seg
+def _segments(total: int) -> list[int]:
+    """Decisions per jitted call: full segments of at most SEGMENT_MAX, then the rest (<= 2 compilations)."""
+    seg = min(total, SEGMENT_MAX)
+    out = [seg] * (total // seg)
+    if total % seg:
+        out.append(total % seg)
     return out
+
+
+def _lane_sharding(n: int):
+    devices = jax.local_devices()
+    if len(devices) < 2 or n % len(devices):
+        return None
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    return NamedSharding(Mesh(np.array(devices), ("lanes",)), PartitionSpec("lanes"))
 
 
 def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray, pre_roll: float, exposure: float,
@@ -138,7 +145,7 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
     if comp.policy and not 0 < engage <= pre:
         raise ValueError(f"{comp.name} engages at {comp.engage} s: the evaluation's pre-roll ({pre_roll} s) must be "
                          "at least that")
-    phases = _phases(engage, pre, spec.episode_steps) if comp.policy else _phases(0, pre, spec.episode_steps)
+    segments = _segments(pre + spec.episode_steps)
     layers = comp.policy.layers if comp.policy else ()
     act = comp.policy.activation if comp.policy else "tanh"
     out = comp.policy.output if comp.policy else "tanh"
@@ -148,17 +155,20 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
         pad = lanes - len(block) if len(ids) > lanes else 0
         rows = np.concatenate([block, np.full(pad, block[0])]) if pad else block
         scen = ss.inputs(rows)
+        sharding = _lane_sharding(len(rows))
+        if sharding is not None:  # several JAX devices (XLA_FLAGS=--xla_force_host_platform_device_count=2)
+            scen = jax.device_put(scen, sharding)
         states = initial_states(core._step_key(spec), ss.constants, scen)
         a2 = jnp.zeros(len(rows))
-        for n, active, restart in phases:
+        for n in segments:
             states, s = run_segment(core._step_key(spec), scales, ss.constants, scen, states, layers, act, out, n,
-                                    np.bool_(active and comp.policy is not None), np.bool_(restart))
+                                    np.int32(engage), np.int32(pre))
             a2 = a2 + s
             if progress:
                 jax.block_until_ready(a2)
-                progress(len(block) * n / sum(p[0] for p in phases))
+                progress(len(block) * n / sum(segments))
         summ = jax.device_get(states.carry.summary)
-        n_act = sum(p[0] for p in phases if p[1]) if comp.policy else 1
+        n_act = pre + spec.episode_steps - engage if comp.policy else 1
         results.append({
             "sum2": np.asarray(summ.sum_error2)[:len(block)], "n": np.asarray(summ.n)[:len(block)],
             "hi": np.asarray(summ.max_error)[:len(block)], "lo": np.asarray(summ.min_error)[:len(block)],
@@ -184,7 +194,7 @@ def _episode_returns(spec, scales, const, scenarios, layers, activation, output)
 
         def body(st, _):
             obs = core.observe(scales, integ.mech.ratio, st.row).astype(jnp.float32).astype(st.row.omega_ref.dtype)
-            a = apply_policy(layers, activation, output, obs)
+            a = apply_policy(layers, activation, output, obs).astype(jnp.float32).astype(obs.dtype)
             carry, row, s2 = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
                                           spec.ticks_per_step)
             return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), \

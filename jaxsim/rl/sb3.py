@@ -25,7 +25,7 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
     from stable_baselines3 import PPO, SAC, TD3
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import VecMonitor
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from envs.vector import DerotatorVectorEnv, SB3VecEnv
 
@@ -35,7 +35,11 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
                   "error_scale_arcsec": core.ERROR_SCALE_ARCSEC, "action_penalty": core.ACTION_PENALTY,
                   "compensation": compensation, "scenario_seed": scenario_seed, "n_scenarios": TRAIN_SCENARIOS,
                   "campaign": None}
-    vec = VecMonitor(SB3VecEnv(DerotatorVectorEnv(n_envs, **{k: v for k, v in env_kwargs.items()})))
+    # Rewards scaled by a running estimate of the return's spread (VecNormalize): a step's reward is -1e3 from rest
+    # (classical, 1.8 arcsec rms), which otherwise swamps SAC's entropy term and the critics. Observations are
+    # left as the environment scales them, so the trained actor takes the environment's observation as is.
+    vec = VecNormalize(VecMonitor(SB3VecEnv(DerotatorVectorEnv(n_envs, **dict(env_kwargs)))), norm_obs=False,
+                       norm_reward=True)
     kw = {"seed": seed, "verbose": 0, "device": "cpu"}
     if learning_rate is not None:
         kw["learning_rate"] = learning_rate

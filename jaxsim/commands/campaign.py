@@ -19,8 +19,10 @@ those of an uninterrupted run. The same seed gives identical results, whatever t
 size and the number of devices.
 
 On CPU the chunk's blocks run on --devices host devices (XLA_FLAGS
---xla_force_host_platform_device_count): XLA reads the flag when JAX starts, so `derot
-campaign` re-executes itself once with it set (flags already in XLA_FLAGS win).
+--xla_force_host_platform_device_count), with derot bench's CPU code-generation flags
+(--xla_cpu_prefer_vector_width=512 --xla_cpu_experimental_ynn_fusion_type=): XLA reads
+them when JAX starts, so `derot campaign` re-executes itself once with them set (flags
+already in XLA_FLAGS win).
 
 Pictures (jaxsim/campaign/plots.py, unless --no-pictures): DIR/heatmap.png (worst rms over
 declination x hour angle), cdf.png (rms and PtV against 2 and 6 arcsec), zenith.png,
@@ -74,7 +76,7 @@ def add_arguments(p):
                         "memory and devices); results do not depend on it")
     p.add_argument("--devices", type=positive_int, default=os.cpu_count() or 1, metavar="K",
                    help="CPU host devices to run blocks on concurrently (default: the number of CPU cores; "
-                        "1 leaves XLA_FLAGS alone); on a GPU the GPUs are used")
+                        "1: no extra host devices, code-generation flags only); on a GPU the GPUs are used")
     scale = p.add_mutually_exclusive_group()
     scale.add_argument("--workers", type=positive_int, metavar="K",
                        help="run the chunks on a local Dask cluster of K worker processes (one thread, one JAX "
@@ -90,10 +92,15 @@ def add_arguments(p):
 
 
 def _device_flags(n: int) -> str:
+    """XLA_FLAGS for `n` host devices plus derot bench's CPU code generation (512-bit vectors, no
+    YNNPACK for the substep's small dots: ~1.45x on a campaign block here, results bit-identical);
+    flags already in XLA_FLAGS win. CPU-only flags: a GPU backend ignores them."""
+    from jaxsim.bench import XLA_HOST_FLAGS
+
     current = os.environ.get("XLA_FLAGS", "")
-    if _DEVICE_FLAG in current or n <= 1:
-        return current
-    return f"{current} {_DEVICE_FLAG}={n}".strip()
+    wanted = [f.format(n=n) for f in XLA_HOST_FLAGS if n > 1 or _DEVICE_FLAG not in f]
+    missing = [f for f in wanted if f.split("=")[0] not in current]
+    return " ".join([current, *missing]).strip()
 
 
 def _maybe_reexec(n_devices: int) -> None:

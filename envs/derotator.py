@@ -23,8 +23,9 @@ are float32.
 ## Decision rate
 
 One step = `ticks_per_step` controller periods (default 5 x 1 ms: 200 Hz decisions); the action is
-held over them. Default episode: 5 ms pre-roll, then 5 s = 1000 steps (time limit registered as
-`max_episode_steps=1000`; the env also truncates when its exposure is over).
+held over them. Default episode: 5 ms pre-roll, then 10 s = 2000 steps (time limit registered as
+`max_episode_steps=2000`; the env also truncates when its exposure is over): the start transient and
+the settled tracking after it.
 
 ## Action space
 
@@ -89,7 +90,7 @@ from jaxsim import ARCSEC
 from jaxsim.rl import core
 from jaxsim.rl.scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
 
-EPISODE_STEPS = round(core.EXPOSURE / (core.TICKS_PER_STEP * 1e-3))  # 1000 (micado: 1 kHz)
+EPISODE_STEPS = round(core.EXPOSURE / (core.TICKS_PER_STEP * 1e-3))  # 2000 (micado: 1 kHz)
 
 
 class DerotatorEnv(gym.Env):

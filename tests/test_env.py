@@ -27,7 +27,7 @@ def test_gymnasium_checker_passes_without_warnings():
     from gymnasium.utils.env_checker import check_env
 
     e = gymnasium.make("Derotator-v0", render_mode="rgb_array")
-    assert e.spec.max_episode_steps == 1000  # 5 s exposure / (5 ticks x 1 ms)
+    assert e.spec.max_episode_steps == 2000  # 10 s exposure / (5 ticks x 1 ms)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(e.unwrapped)
@@ -146,7 +146,7 @@ def test_episode_truncates_at_the_exposure_end_and_render(env):
 
 
 def test_vector_env_equals_a_loop_of_single_envs_across_an_autoreset():
-    n = 3
+    n = 2  # the lane count of the other vector tests: one compilation
     vec = DerotatorVectorEnv(n, **SHORT)
     single = DerotatorEnv(**SHORT)
     acts = np.random.default_rng(1).uniform(-1, 1, (23, n, 1)).astype(np.float32)

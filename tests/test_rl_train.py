@@ -18,7 +18,7 @@ from jaxsim.rl.scenarios import ScenarioSet, training_spec
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
 def test_sb3_training_command_writes_model_log_checkpoints(tmp_path, algo):
     out = tmp_path / f"{algo}.zip"
-    assert main(["rl", "train", "--algo", algo, "--steps", "64", "--envs", "4", "--seed", "0", "--out", str(out),
+    assert main(["rl", "train", "--algo", algo, "--steps", "64", "--envs", "2", "--seed", "0", "--out", str(out),
                  "--exposure", "0.1", "--quiet"]) == 0
     assert out.exists() and (tmp_path / f"{algo}.csv").exists()
     assert list((tmp_path / f"{algo}_ckpt").glob("*.zip"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 
 from . import nonnegative_int, positive_int
@@ -58,11 +59,41 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write results.json, scenarios.csv, cdf.png, paired_differences.png here")
     parser.add_argument("--json", action="store_true", help="print the JSON result alone on stdout")
+    parser.add_argument("--devices", type=positive_int, default=2,
+                        help="host (CPU) devices the scenarios are sharded over (default 2: both cores here); the "
+                             "command restarts itself once with XLA_FLAGS set, as derot campaign does")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+_REEXEC = "DEROT_COMPENSATORS_REEXEC"
+
+
+def _maybe_reexec(n_devices: int) -> None:
+    """Start again with XLA_FLAGS asking for `n_devices` host devices (and derot bench's CPU code generation),
+    if JAX started without them; called from Python (tests) it runs on the devices there are."""
+    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
+
+    from ..bench import host_device_flags
+
+    wanted = host_device_flags(n_devices) if n_devices > 1 else os.environ.get("XLA_FLAGS", "")
+    if wanted == os.environ.get("XLA_FLAGS", ""):
+        return
+    if not xla_bridge.backends_are_initialized():
+        os.environ["XLA_FLAGS"] = wanted
+        return
+    if (os.environ.get(_REEXEC) or os.path.basename(sys.argv[0]) not in ("derot", "cli.py")
+            or NAME not in sys.argv[1:]):
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execve(sys.executable, [sys.executable, "-m", "jaxsim.cli", *sys.argv[1:]],
+              dict(os.environ, XLA_FLAGS=wanted, **{_REEXEC: "1"}))
 
 
 def run(args) -> int:
     from ..cli import UserError
+
+    _maybe_reexec(args.devices)
     from ..rl.compare import public, run_comparison, shipped_models, write_outputs
 
     models = [str(m) for m in shipped_models()] if args.models is None else args.models

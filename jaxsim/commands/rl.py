@@ -48,10 +48,14 @@ def add_arguments(parser) -> None:
     t.add_argument("--compensation", choices=("none", "lugre"), default="none",
                    help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
                         "on the model-based LuGre compensation)")
-    t.add_argument("--exposure", type=float, default=5.0, help="s of episode (default 5: 1000 steps of 5 ms)")
+    t.add_argument("--exposure", type=float, default=10.0,
+                   help="s of episode from rest (default 10: 2000 steps of 5 ms)")
     t.add_argument("--validate-every", type=nonnegative_int, default=25,
                    help="diffsim: measure the environment return on 32 fixed training scenarios every this many "
                         "iterations and keep the best policy (default 25; 0: off, the last policy)")
+    t.add_argument("--inputs", default=None,
+                   help="diffsim: comma-separated observation columns the network sees (default all; names in "
+                        "jaxsim.rl.core.OBSERVATION, e.g. position_error,omega_ref,alpha_ref,sin_theta,cos_theta)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -76,6 +80,7 @@ def run(args) -> int:
                                env_kwargs={"scenario_seed": args.scenario_seed, "compensation": args.compensation,
                                            "exposure": args.exposure}, log_csv=log,
                                validate_every=args.validate_every,
+                               inputs=tuple(args.inputs.split(",")) if args.inputs else None,
                                progress=not args.quiet, command=command)
         save_policy(args.out, policy)
         tr = policy.meta["training"]

@@ -51,7 +51,7 @@ RUNAWAY_ARCSEC = 3600.0  # |e| beyond this (1 deg), or a non-finite state, termi
 # Defaults (docs/rl.md explains each choice)
 TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
 PRE_ROLL = 0.005  # s, classical loop alone from rest before the episode's first observation (one decision)
-EXPOSURE = 5.0  # s, the episode (1000 steps of 5 ms)
+EXPOSURE = 10.0  # s, the episode (2000 steps of 5 ms): the start transient and the settled tracking after it
 ERROR_SCALE_ARCSEC = 0.05  # reward and position-error unit (5x the 0.01 arcsec sensor-noise floor)
 ACTION_PENALTY = 0.01  # weight of a^2 in the reward
 ACTION_STICTIONS = 2.0  # action unit = this many nominal bearing stictions, referred to the motor (Fs / N)

@@ -92,7 +92,7 @@ def _update(spec, scales, const, layers, opt_state, scenarios, states, mask, n_s
     loss, grads = jax.value_and_grad(lambda p: batch_loss(spec, scales, const, masked(p, mask), scenarios, states,
                                                           n_steps, window_steps))(layers)
     updates, opt_state = optimizer.update(grads, opt_state, layers)
-    return optax.apply_updates(layers, updates), opt_state, loss, optax.global_norm(grads)
+    return optax.apply_updates(layers, updates), opt_state, loss, optax.tree.norm(grads)
 
 
 @cache

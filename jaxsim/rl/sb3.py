@@ -44,7 +44,8 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
     if learning_rate is not None:
         kw["learning_rate"] = learning_rate
     if algo == "ppo":
-        model = PPO("MlpPolicy", vec, n_steps=max(8, min(2048, steps) // n_envs), batch_size=256,
+        n_steps = max(8, min(2048, steps) // n_envs)
+        model = PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=min(256, n_steps * n_envs),
                     policy_kwargs={"net_arch": [64, 64]}, **kw)
     elif algo == "sac":
         model = SAC("MlpPolicy", vec, buffer_size=200_000, learning_starts=min(2000, steps // 4), batch_size=256,

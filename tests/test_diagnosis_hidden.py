@@ -53,6 +53,9 @@ def test_each_registered_effect_is_named_first(effect, diagnosis):
     first = result["candidates"][0]
     assert first["effect"] == effect and first["significant"]
     assert [c["effect"] for c in result["candidates"] if c["significant"]] == result["missing"]
+    # The named effect fitted with the base brings every channel within 1.5x its noise floor.
+    for channel, stats in result["fitted"].items():
+        assert stats["rms"] <= 1.5 * stats["noise_floor"], (channel, result["fitted"])
 
 
 def test_nothing_hidden_names_nothing_and_refits_the_friction(diagnosis, data):
@@ -78,18 +81,28 @@ def test_fit_with_the_named_effects_reaches_the_noise_floor(data, diagnosis):
     analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
     result, steps, _ = analysis.fit(named)
     floor = result["noise_floor"]
-    assert result["after"]["torque"]["rms"] <= 1.5 * floor["torque"], (result["after"], floor)
-    # Kinematic: the backlash gap crossings are dynamic (free flight of the pinion), which the
-    # quasi-static inverse does not describe; the fit removes ~89 % of the rms but leaves ~1.8x the
-    # floor at the reversals (docs/diagnosis.md, Limits). Asserted as it stands, not loosened:
-    assert result["after"]["kinematic"]["rms"] <= 0.15 * result["before"]["kinematic"]["rms"]
-    assert result["after"]["kinematic"]["rms"] <= 2.5 * floor["kinematic"], (result["after"], floor)
+    assert set(result["after"]) == {"torque", "kinematic"}
+    for channel, after in result["after"].items():
+        assert after["rms"] <= 1.5 * floor[channel], (channel, result["after"], floor)
     width = truth["hidden_effects"]["backlash"]["width"]
     assert result["params"]["backlash.width"]["value"] == pytest.approx(width, rel=0.1)
     hidden = truth["hidden_effects"]["position_friction"]
     fitted = result["params"]["position_friction.coulomb_cos"]["value"]
     assert np.allclose(fitted, hidden["coulomb_cos"], atol=0.02)
     assert [s.label for s in steps] == ["nominal", "refit"] + [f"+ {n}" for n in named]
+
+
+def test_noise_floor_is_the_residual_of_the_true_model(data):
+    """The floor estimate against what a perfect model leaves: the replay at the generator's true
+    parameters, on data with nothing hidden, leaves sensor noise only (coloured by the filters)."""
+    runs, truth = data("none")
+    analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
+    params = analysis.nominal
+    params["friction"] = {**params["friction"], **{k: np.asarray(v) for k, v in truth["friction_true"].items()}}
+    step = analysis.step("truth", params, tracking=False)
+    assert set(step.stats) == {"torque", "kinematic"}
+    for channel, stats in step.stats.items():
+        assert stats.rms == pytest.approx(stats.noise_floor, rel=0.1), (channel, stats)
 
 
 def test_demo_data_command_writes_runs_and_truth_apart(tmp_path, capsys):
@@ -104,6 +117,13 @@ def test_demo_data_command_writes_runs_and_truth_apart(tmp_path, capsys):
     assert len(csvs) == 6
     run = read_run(csvs[0])
     assert set(run.columns) <= set(SPEC_COLUMNS)  # no true angle or friction in the runs
-    assert main(["diagnose", *map(str, csvs), "--config", "test_stand", "--json", "--no-tracking"]) == 0
-    result = json.loads(capsys.readouterr().out.split("\n", 1)[1])
-    assert result["missing"][:1] == ["encoder_error"]
+    # The files hold the simulation (the diagnosis of the same data in memory is tested above).
+    runs, _ = simulate_scenario(scenarios()["encoder_error"], seed=3)
+    for path in csvs:
+        back = read_run(path)
+        for column, values in runs[path.stem].items():
+            assert np.allclose(back.columns[column], values, rtol=1e-12, atol=1e-15), (path.name, column)
+    capsys.readouterr()
+    assert main(["compare", *map(str, csvs), "--config", "test_stand", "--json", "--no-tracking"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["channels"]) == {"torque", "kinematic"}

@@ -43,7 +43,7 @@ from jaxsim.effects import REGISTRY, EffectContext
 from jaxsim.friction import BristleStep, stribeck_level
 from jaxsim.mechanics import build_mechanics
 
-from .signals import Prepared, decimate, edge_samples, noise_floor
+from .signals import EDGE_S, Prepared, decimate, edge_samples, noise_floor
 
 CHANNELS = ("torque", "kinematic", "tracking")
 KINEMATIC_ITERATIONS = 8  # fixed-point iterations for twist-dependent forces (backlash)
@@ -57,13 +57,17 @@ def channel_unit(channel: str, axis: str) -> str:
 
 
 
-def _sample_terms(model, params, mech, ctx, t_lin, n1, k_mesh, e1):
-    """Per sample: friction levels, effect force vector (twist solved), encoder error, twist."""
+def _sample_terms(model, params, mech, ctx, t_lin, k_mesh, e1, gap):
+    """Per sample: friction levels, effect force vector, encoder error, mesh torque carried.
+
+    The backlash dead zone is left out of the forces here (its twist comes from the gap replay,
+    `_gap_replay`); a twist-dependent force of any other effect is solved by fixed-point iteration."""
     zero_f = jnp.zeros(model.structure.n_dof, dtype=t_lin.dtype)
+    others = tuple(n for n in model.effects if not (gap and n == "backlash"))
 
     def forces(ctx):
         f = zero_f
-        for name in model.effects:
+        for name in others:
             fe = REGISTRY[name].force(params["effects"][name], ctx, params, mech)
             if fe is not None:
                 f = f + fe
@@ -72,13 +76,13 @@ def _sample_terms(model, params, mech, ctx, t_lin, n1, k_mesh, e1):
     if model.structure.has_transmission:
         twist = t_lin / k_mesh
         f = forces(ctx._replace(mesh_twist=twist))
-        for _ in range(KINEMATIC_ITERATIONS if model.effects else 0):
+        for _ in range(KINEMATIC_ITERATIONS if others else 0):
             twist = (t_lin + f[e1]) / k_mesh
             f = forces(ctx._replace(mesh_twist=twist))
-        twist = (t_lin + f[e1]) / k_mesh
-        ctx = ctx._replace(mesh_twist=twist)
+        t_mesh = t_lin + f[e1]
+        ctx = ctx._replace(mesh_twist=t_mesh / k_mesh)
     else:
-        twist = jnp.zeros_like(t_lin)
+        t_mesh = jnp.zeros_like(t_lin)
         f = forces(ctx)
     levels = params["friction"]
     for name in model.effects:
@@ -88,7 +92,65 @@ def _sample_terms(model, params, mech, ctx, t_lin, n1, k_mesh, e1):
         ee = REGISTRY[name].encoder_error(params["effects"][name], ctx)
         if ee is not None:
             e = e + ee
-    return levels, f, e, twist
+    return levels, f, e, t_mesh
+
+
+def _support_replay(params, friction, h, start, dtype):
+    """Support twist theta_BF driven by the bearing friction of the model (physics.md 3):
+        J_BF th'' + d_S th' + k_S th = T_f
+    trapezoidal (2nd order, unconditionally stable), quasi-static at a run's start.
+    Returns (theta_BF, theta_BF'') at the samples."""
+    sp = params["support"]
+    jb, ds, ks = sp["inertia"], sp["damping"], sp["stiffness"]
+
+    def step(x, inp):
+        tf0, tf1, hk, st = inp
+        th, om = x
+        th = jnp.where(st > 0, tf0 / ks, th)
+        om = jnp.where(st > 0, 0.0, om)
+        acc0 = (tf0 - ks * th - ds * om) / jb
+        # (th1, om1): th1 = th + h/2 (om + om1), jb (om1 - om) = h/2 (tf0 + tf1 - ks (th + th1) - ds (om + om1))
+        a11 = jb + 0.5 * hk * ds + 0.25 * hk * hk * ks
+        rhs = jb * om + 0.5 * hk * (tf0 + tf1 - 2 * ks * th - ds * om) - 0.25 * hk * hk * ks * om
+        om1 = rhs / a11
+        th1 = th + 0.5 * hk * (om + om1)
+        return (th1, om1), (th, acc0)
+
+    tf_next = jnp.concatenate([friction[1:], friction[-1:]])
+    start_next = jnp.concatenate([start[1:], jnp.ones((1,), dtype)])
+    tf_next = jnp.where(start_next > 0, friction, tf_next)  # no coupling across runs
+    x0 = (jnp.zeros((), dtype), jnp.zeros((), dtype))
+    _, (th, acc) = jax.lax.scan(step, x0, (friction, tf_next, h, start))
+    return th, acc
+
+
+def _gap_replay(t_mesh, d_meas, start, half_gap, k_mesh, e_start):
+    """Mesh twist d through the backlash dead zone along the measured motion.
+
+    In contact the mesh spring carries the measured mesh torque m = N1 tau - J_E1 th_E1'' - d_E1 th_E1'
+    (quasi-static: d = sigma g + m/k on the flank sigma = sign(m) it pushes to). Inside the gap the
+    mesh carries nothing and the twist moves with the measured motion, d = d_meas + e, e held from
+    where the pinion left a flank, until the twist reaches the flank m pushes to (sigma d >= g):
+    contact. The kinematic channel so checks where the flanks are (the width) and the compliance in
+    contact; the free flight itself (the motor side accelerated by the torque alone, m = 0) is
+    checked by the torque channel, which balances the measured torque against the motor side's
+    measured acceleration. A double integration of m across the gap is not used: a bias of 0.3 N m
+    in m (filtered accelerations at a run's start) moves the twist by a half gap in 0.15 s.
+    Where the pinion rests at a run's start is not measured: `e_start` (at the start samples) puts
+    it, moving with the measured motion, in contact at the run's first contact
+    (`Replay.first_contact`)."""
+
+    def step(e, inp):
+        m, dm, st, es = inp
+        e = jnp.where(st > 0, es, e)
+        d_free = dm + e
+        sigma = jnp.where(m >= 0, 1.0, -1.0)
+        contact = sigma * d_free >= half_gap
+        d = jnp.where(contact, sigma * half_gap + m / k_mesh, jnp.clip(d_free, -half_gap, half_gap))
+        return d - dm, d
+
+    _, d = jax.lax.scan(step, jnp.zeros((), t_mesh.dtype), (t_mesh, d_meas, start, e_start))
+    return d
 
 
 @partial(jax.jit, static_argnames=("model", "has_motor"))
@@ -102,6 +164,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     dtype = mech.M.dtype
     gc = st.index("GC")
     theta, v, a, tau = data["theta"], data["v"], data["a"], data["tau"]
+    gap = st.has_transmission and has_motor and "backlash" in model.effects
     if st.has_transmission:
         e1 = st.index("E1")
         n1 = params["transmission"]["hd_ratio"]
@@ -122,7 +185,8 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     theta_motor = data["theta_motor"] if has_motor else mech.ratio * theta
     ctx = EffectContext(t=data["t"], theta=theta, v=v, theta_gear=theta, theta_motor=theta_motor,
                         mesh_twist=jnp.zeros_like(theta), tau_motor=tau)
-    levels, f, e, twist = jax.vmap(lambda c, tl: _sample_terms(model, params, mech, c, tl, n1, k_mesh, e1))(ctx, t_lin)
+    levels, f, e, t_mesh = jax.vmap(
+        lambda c, tl: _sample_terms(model, params, mech, c, tl, k_mesh, e1, gap))(ctx, t_lin)
 
     # LuGre bristles along the measured velocity (exact update, rate frozen at the mean velocity of a step).
     # Torque through the bearing from the measured torque: at a run's start the bristles are set to
@@ -151,19 +215,40 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
         bs = BristleStep(lv, z, vstar, h)
         return bs.next_z(vstar), bs.mean_torque(vstar)
 
+    # The bristles' start state from the median torque through the bearing over each run's first
+    # EDGE_S (samples the residuals drop anyway): the filtered derivatives are not data at the ends.
+    tb_start = jnp.median(t_bearing[data["start_window"]], axis=1)
+    t_bearing = t_bearing.at[data["start_index"]].set(tb_start)
     z0 = jnp.zeros((), dtype)
     _, t_step = jax.lax.scan(step, z0, (levels, v, v_next, data["h"], data["start"], t_bearing))
     prev = jnp.concatenate([t_step[:1], t_step[:-1]])
     prev = jnp.where(data["start"] > 0, t_step, prev)
     friction = 0.5 * (prev + t_step)  # at the samples: mean of the steps before and after
 
-    if st.has_transmission and has_motor:
-        tau_pred = (j_e1 * acc_e1 + d_e1 * vel_e1 - f_e1 + (friction + j_e2 * a - f_gc) / n2) / n1
+    # The support turns under the friction (band encoder: inner vs outer ring): the gear wheel's
+    # absolute acceleration is the measured relative one plus the support's.
+    if st.has_support:
+        theta_bf, acc_bf = _support_replay(params, friction, data["h"], data["start"], dtype)
     else:
-        tau_pred = (j_eff * a + d_eff * v + friction - rf) / mech.ratio
+        theta_bf = acc_bf = jnp.zeros_like(a)
+    a_gc = a + acc_bf
+    if st.has_transmission and has_motor:
+        tau_pred = (j_e1 * acc_e1 + d_e1 * vel_e1 - f_e1 + (friction + j_e2 * a_gc - f_gc) / n2) / n1
+    else:
+        tau_pred = (j_eff * a_gc + d_eff * v + friction - rf) / mech.ratio
     if st.has_transmission:
-        support = t_bearing / params["support"]["stiffness"] if st.has_support else jnp.zeros_like(a)
-        kin_pred = support + twist / n2 - e
+        if gap:
+            # Twist from the measured angles (up to the encoders' relative zero, which cancels).
+            d_meas = theta_motor / n1 - n2 * (theta - e + theta_bf)
+            bl = params["effects"]["backlash"]
+            half_gap = 0.5 * n2 * bl["width"]
+            ic = data["contact_index"]
+            e0 = data["contact_sign"] * half_gap + t_mesh[ic] / k_mesh - d_meas[ic]
+            e_start = jnp.zeros_like(d_meas).at[data["start_index"]].set(e0)
+            twist = _gap_replay(t_mesh, d_meas, data["start"], half_gap, k_mesh, e_start)
+        else:
+            twist = t_mesh / k_mesh
+        kin_pred = theta_bf + twist / n2 - e
     else:
         kin_pred = jnp.zeros_like(a)
     return tau_pred, kin_pred
@@ -172,7 +257,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
 class Replay:
     """Runs prepared for replay through one model structure (concatenated, full rate)."""
 
-    def __init__(self, model, preps: list[Prepared]):
+    def __init__(self, model, preps: list[Prepared], params: dict):
         self.model = model
         self.preps = preps
         self.has_torque = all(p.tau is not None for p in preps)
@@ -194,12 +279,43 @@ class Replay:
             "am": cat(lambda p: p.am if self.has_motor else np.zeros(p.n)),
             "h": cat(lambda p: np.full(p.n, p.dt)),
             "start": jnp.asarray(np.concatenate([np.r_[1.0, z[1:]] for z in zeros])),
+            "start_index": jnp.asarray(self.bounds[:-1]),
+            "start_window": jnp.asarray(np.stack([b + np.arange(self._window(preps)) for b in self.bounds[:-1]])),
         }
+        idx, sign = self.first_contact(model, params, preps, self.bounds) if self.has_kinematic else (self.bounds[:-1], None)
+        self.data["contact_index"] = jnp.asarray(idx)
+        self.data["contact_sign"] = jnp.asarray(np.ones(len(preps)) if sign is None else sign)
         self._keep = []
         for p in preps:
             m = len(decimate(np.zeros(p.n), p.q))
             edge = edge_samples(p.dt, p.q)
             self._keep.append(slice(edge, max(edge + 1, m - edge)))
+
+    @staticmethod
+    def first_contact(model, params, preps, bounds, hold: int = 10, level: float = 5.0):
+        """Per run, the first sample where the mesh carries torque (|m| above `level` x its noise for
+        `hold` samples, m = N1 tau - J_E1 th_E1'' - d_E1 th_E1' with the configuration's motor side)
+        and its sign: the flank a pinion resting somewhere in a backlash gap first meets. Noise from
+        the median sample-to-sample change (white: median |dm| = 0.954 sigma)."""
+        mech = build_mechanics(model.structure, params)
+        e1 = model.structure.index("E1")
+        n1 = float(params["transmission"]["hd_ratio"])
+        j_e1, d_e1 = float(mech.M[e1, e1]), float(mech.D[e1, e1])
+        idx, sign = [], []
+        for b, pr in zip(bounds[:-1], preps, strict=True):
+            m = n1 * pr.tau - j_e1 * pr.am / n1 - d_e1 * pr.vm / n1
+            sigma = np.median(np.abs(np.diff(m))) / 0.954 if m.size > 1 else 0.0
+            above = np.abs(m) > level * max(sigma, 1e-300)
+            run = np.convolve(above.astype(float), np.ones(hold), "valid") >= hold if m.size >= hold else above
+            k = int(np.argmax(run)) if run.any() else 0
+            idx.append(int(b) + k)
+            sign.append(1.0 if m[k] >= 0 else -1.0)
+        return np.array(idx), np.array(sign)
+
+    @staticmethod
+    def _window(preps) -> int:
+        """Samples at a run's start that set the replay's initial state (EDGE_S, at most the shortest run)."""
+        return int(max(1, min(min(p.n for p in preps), round(EDGE_S / min(p.dt for p in preps)))))
 
     # -- channel bookkeeping -------------------------------------------------------------------
     def channels(self) -> list[str]:

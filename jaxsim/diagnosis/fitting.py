@@ -4,9 +4,12 @@ The parameters being fitted are a *layout*: entries that each set one leaf (or o
 element of an array leaf) of the parameter tree, `value` entries (leaf = x * scale)
 and `polar` entries (amplitude/phase from u, w: see `candidates`). The residual is
 the measured minus predicted channel (decimated, `Replay.reduce`), each channel
-weighted by sqrt(n_eff / RSS0) so that the objective is the Gaussian likelihood
-with a variance per channel and correlated samples counted as independent ones
-(`signals.effective_samples`). Levenberg-Marquardt with Marquardt's diagonal
+weighted by sqrt(n_eff / (n floor^2)) (its noise floor in the reference state) so
+that the objective is the Gaussian likelihood with the noise variance per channel
+and correlated samples counted as independent ones (`signals.effective_samples`).
+(Weights from the reference residual itself would let a channel far above its floor
+count for little against one near it: a joint fit would trade the first's fit for
+the second's noise.) Levenberg-Marquardt with Marquardt's diagonal
 scaling; the Jacobian by forward-mode autodiff (`jax.jacfwd`) through the bristle
 replay and the effects' hooks, so an effect that is linear in its parameters
 (most are, given the motion) converges in one step: the linear least-squares fast
@@ -38,7 +41,7 @@ from jaxsim.model import EffectError, effect_params
 from .candidates import overrides as template_overrides
 from .candidates import template
 from .channels import Replay, predict_channels
-from .signals import effective_samples
+from .signals import effective_samples, noise_floor
 
 SIGNIFICANCE = 10.0
 MIN_EXCESS_EXPLAINED = 0.3
@@ -150,10 +153,13 @@ def base_layout(model, params, channels) -> tuple[Entry, ...]:
 
 @partial(jax.jit, static_argnames=("model", "layout", "has_motor"))
 def _pred_and_jac(model, layout, has_motor, x, scales, params, data):
+    """Predictions and their Jacobian in x (forward mode; the primal computed once, as jacfwd's aux)."""
     def f(x):
-        return predict_channels(model, apply_layout(layout, x, scales, params), data, has_motor)
+        out = predict_channels(model, apply_layout(layout, x, scales, params), data, has_motor)
+        return out, out
 
-    return f(x), jax.jacfwd(f)(x)
+    jac, pred = jax.jacfwd(f, has_aux=True)(x)
+    return pred, jac
 
 
 @dataclasses.dataclass
@@ -165,6 +171,7 @@ class FitState:
     n: dict[str, int]
     n_eff: dict[str, float]
     residuals: dict[str, list]
+    floor_energy: dict[str, float] = dataclasses.field(default_factory=dict)  # n floor^2: what noise leaves
     x: np.ndarray | None = None
     cov: np.ndarray | None = None
     layout: tuple = ()
@@ -180,14 +187,16 @@ class Fitter:
 
     def state(self, params, n_eff: dict | None = None) -> FitState:
         res = self.replay.residuals(params)
-        rss, n, ne, resid = {}, {}, {}, {}
+        rss, n, ne, resid, fe = {}, {}, {}, {}, {}
         for ch in self.channels:
-            r = np.concatenate(res[ch]["residual"])
+            runs = res[ch]["residual"]
+            fe[ch] = float(sum(ri.size * noise_floor(ri, p.dt * p.q) ** 2 for ri, p in zip(runs, self.replay.preps, strict=True)))
+            r = np.concatenate(runs)
             rss[ch] = float(np.sum(r**2))
             n[ch] = int(r.size)
             ne[ch] = (n_eff or {}).get(ch) or float(sum(effective_samples(ri) for ri in res[ch]["residual"]))
             resid[ch] = res[ch]["residual"]
-        return FitState(params, rss, n, ne, resid)
+        return FitState(params, rss, n, ne, resid, fe)
 
     def _weighted(self, pred, jac, params, weights, channels):
         rows, jrows = [], []
@@ -195,26 +204,25 @@ class Fitter:
             if ch not in channels:
                 continue
             meas = np.concatenate(self.replay.measured_full(ch, params))
-            r = np.concatenate(self.replay.reduce(meas - np.asarray(pred[k]), ch))
-            j = np.concatenate(self.replay.reduce(-np.asarray(jac[k]), ch))
-            rows.append(r * weights[ch])
-            jrows.append(j * weights[ch])
-        return np.concatenate(rows), np.concatenate(jrows)
+            both = np.column_stack([meas - np.asarray(pred[k])] + ([] if jac is None else [-np.asarray(jac[k])]))
+            red = np.concatenate(self.replay.reduce(both, ch)) * weights[ch]
+            rows.append(red[:, 0])
+            jrows.append(red[:, 1:])
+        return np.concatenate(rows), (None if jac is None else np.concatenate(jrows))
 
     def fit(self, params, layout: tuple[Entry, ...], reference: FitState, max_iter: int = 12,
             active: np.ndarray | None = None, channels: tuple[str, ...] | None = None) -> FitState:
         """Levenberg-Marquardt on the layout's entries, channel weights from `reference`
         (on `channels` only, default all)."""
         channels = tuple(self.channels) if channels is None else channels
-        weights = {ch: np.sqrt(reference.n_eff[ch] / max(reference.rss[ch], 1e-300)) for ch in self.channels}
+        weights = {ch: np.sqrt(reference.n_eff[ch] / max(reference.floor_energy[ch], 1e-300)) for ch in self.channels}
         x, scales = read_layout(layout, params)
         act = np.ones(x.size, bool) if active is None else active
         data = self.replay.data
 
         def evaluate(x):
-            pred, jac = _pred_and_jac(self.replay.model, layout, self.replay.has_motor, jnp.asarray(x),
-                                      jnp.asarray(scales), params, data)
-            return self._weighted(pred, jac, params, weights, channels)
+            args = (self.replay.model, layout, self.replay.has_motor, jnp.asarray(x), jnp.asarray(scales), params, data)
+            return self._weighted(*_pred_and_jac(*args), params, weights, channels)
 
         r, J = evaluate(x)
         cost = float(r @ r)
@@ -234,6 +242,7 @@ class Fitter:
                     continue
                 x_new = x.copy()
                 x_new[act] += step
+                # Most trial steps are accepted: the Jacobian comes with the trial (one pass, primal shared).
                 r_new, J_new = evaluate(x_new)
                 cost_new = float(r_new @ r_new)
                 if np.isfinite(cost_new) and cost_new < cost:

@@ -19,6 +19,7 @@ Sampling need not be uniform in the format; a run whose steps vary by more than
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import scipy.signal
@@ -65,8 +66,16 @@ def decimation_factor(dt: float, target_rate_hz: float = TARGET_RATE_HZ) -> int:
     return max(1, int(round(1.0 / (dt * target_rate_hz))))
 
 
+@functools.lru_cache(maxsize=32)
+def _decimation_sos(f: int) -> np.ndarray:
+    """scipy.signal.decimate's anti-alias filter for factor f (Chebyshev I, order 8, 0.05 dB, 0.8/f),
+    designed once (the design took half the time of a decimation)."""
+    return scipy.signal.cheby1(8, 0.05, 0.8 / f, output="sos")
+
+
 def decimate(x: np.ndarray, q: int) -> np.ndarray:
-    """Parallel decimation along axis 0 (zero-phase Chebyshev anti-alias filter), q = 1: unchanged."""
+    """Parallel decimation along axis 0 (zero-phase Chebyshev anti-alias filter), q = 1: unchanged.
+    The same numbers as scipy.signal.decimate(x, f, axis=0, zero_phase=True) stage by stage."""
     if q <= 1:
         return np.asarray(x, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -75,7 +84,7 @@ def decimate(x: np.ndarray, q: int) -> np.ndarray:
     # scipy recommends factors <= 13 per stage.
     while remaining > 1:
         f = next(f for f in range(min(remaining, 13), 1, -1) if remaining % f == 0)
-        out = scipy.signal.decimate(out, f, axis=0, zero_phase=True)
+        out = scipy.signal.sosfiltfilt(_decimation_sos(f), out, axis=0)[::f]
         remaining //= f
     return out
 

@@ -35,7 +35,7 @@ from .fitting import (
     effect_layout,
     parameter_report,
 )
-from .signals import decimate, noise_floor, prepare
+from .signals import decimate, prepare
 from .tracking import replay_tracking
 from .views import ChannelSamples, channel_views, worst_segments
 
@@ -68,7 +68,7 @@ class Analysis:
         t_max = max(float(p.t[-1] - p.t[0]) for p in self.preps)
         model, params = make_model(config, effects=diagnosis_effects(self.candidates, t_max), noise=False)
         self.model, self.nominal = model, _to_numpy(params)
-        self.replay = Replay(model, self.preps)
+        self.replay = Replay(model, self.preps, self.nominal)
         self.fitter = Fitter(self.replay)
         self.with_tracking = tracking and self.replay.has_tracking
         self.resampled = [p.name for p in self.preps if p.resampled]
@@ -197,6 +197,7 @@ class Analysis:
                                                             selected.index(e["effect"]) if e["significant"] else 0,
                                                             -e["score"]))
         st_base = self.step("refit", sb.params, tracking=False)
+        st_named = self.step("+ " + ", ".join(selected), current.params, tracking=False) if selected else st_base
         return {
             "config": self.config.name,
             "runs": self.names,
@@ -206,14 +207,13 @@ class Analysis:
             "channels": {ch: s.as_dict() for ch, s in st_base.stats.items()},
             "candidates": candidates,
             "missing": selected,
+            # The channels once the named effects are fitted with the base (the last selection round).
+            "fitted": {ch: s.as_dict() for ch, s in st_named.stats.items()},
         }
 
     def _floor_energy(self, st: FitState) -> dict[str, float]:
         """n floor^2 per channel: the residual energy a perfect model would leave."""
-        out = {}
-        for ch, runs in st.residuals.items():
-            out[ch] = float(sum(r.size * noise_floor(r, p.dt * p.q) ** 2 for r, p in zip(runs, self.preps, strict=True)))
-        return out
+        return st.floor_energy
 
     def _rms_rel(self, st: FitState, ch: str) -> dict:
         meas = np.concatenate(self.replay.reduce(np.concatenate(self.replay.measured_full(ch, st.params)), ch))

@@ -47,9 +47,9 @@ ITERATIONS, BATCH, EXPOSURE = 24, 8, 1.0  # Adam steps, scenarios per step, s of
 def test_diffsim_training_improves_the_return_on_a_fixed_scenario_set():
     """Paired one-sided Wilcoxon signed-rank test on 24 fixed training-space scenarios (not the batches'
     draws): trained return > untrained return at p < 0.01. Training and evaluation are deterministic (seeded),
-    so the outcome is reproducible; over training seeds 0..4 it passed 5 of 5 (docs/rl.md), so the
-    false-failure rate across seeds is below ~1/5 at 95 % confidence only in the sense of that small sample
-    (observed 0/5), and 0 for this fixed seed."""
+    so for this seed the outcome is reproducible and the false-failure rate is 0. Over training seeds 0..4
+    (measured, docs/rl.md) every run passed with p = 1.2e-7 (23 of 24 scenarios better, mean return -1.4e6 ->
+    -1.8e5 to -2.3e5): a seed change fails with an estimated rate below 1/5 (0 of 5 observed)."""
     env = {"exposure": EXPOSURE}
     policy = train_diffsim(ITERATIONS, seed=0, batch=BATCH, env_kwargs=env, progress=False)
     untrained = Policy(init_mlp(jax.random.PRNGKey(0), (8, 32, 32, 1)), "tanh", "tanh", {"env": env})

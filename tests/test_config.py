@@ -249,11 +249,9 @@ def test_emps_reversal_is_stable():
 
 def test_emps_follows_the_measured_closed_loop(monkeypatch):
     """Driven by the measured reference, the simulated error follows the measured one."""
-    from pathlib import Path
+    from shared_data import emps_csv
 
-    data = Path(__file__).resolve().parents[2] / "shared" / "data" / "emps" / "emps_estimation.csv"
-    if not data.exists():
-        pytest.skip(f"{data} not available")
+    data = emps_csv()  # fails, never skips, without the shared data
     t, theta, theta_ref, _ = np.loadtxt(data, delimiter=",", skiprows=1, max_rows=4000).T
 
     def measured_reference(p, tt):

@@ -3,13 +3,13 @@
 direction-dependent friction)."""
 
 import json
-from pathlib import Path
 
 import pytest
+from shared_data import emps_csv
 
 from jaxsim.cli import main
 
-EMPS = Path(__file__).resolve().parents[2] / "shared" / "data" / "emps" / "emps_estimation.csv"
+EMPS = emps_csv()
 PUBLISHED_RIGID = 0.0408
 PUBLISHED_ASYMMETRIC = 0.0311
 

@@ -70,9 +70,7 @@ def test_bad_sidecars_are_refused(tmp_path, sidecar, needle):
 
 
 def test_the_shipped_emps_data_reads(tmp_path):
-    from pathlib import Path
+    from shared_data import emps_csv
 
-    # shared/ lies beside the checkout (here and in CI).
-    emps = Path(__file__).resolve().parents[2] / "shared" / "data" / "emps" / "emps_estimation.csv"
-    run = read_run(emps)
+    run = read_run(emps_csv())
     assert run.axis == "linear" and len(run["t"]) == 24841

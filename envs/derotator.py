@@ -90,7 +90,30 @@ from jaxsim import ARCSEC
 from jaxsim.rl import core
 from jaxsim.rl.scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
 
-EPISODE_STEPS = round(core.EXPOSURE / (core.TICKS_PER_STEP * 1e-3))  # 2000 (micado: 1 kHz)
+
+def _episode_steps() -> int:
+    """Decisions per default episode: the exposure over ticks_per_step controller periods of the
+    default campaign's configuration (micado: 10 s / (5 x 1 ms) = 2000)."""
+    from jaxsim.campaign import load_spec
+    from jaxsim.config import load_config
+
+    rate = load_config(load_spec().config).value("controller", "rate")  # Hz
+    return round(core.EXPOSURE * rate / core.TICKS_PER_STEP)
+
+
+EPISODE_STEPS = _episode_steps()
+
+
+def build_env_parts(campaign, scenario_seed, n_scenarios, ticks_per_step, pre_roll, exposure, error_scale_arcsec,
+                    action_penalty, compensation):
+    """What a single and the vector env share: the scenario set, the env spec, the observation/reward
+    scales and the single-env action and observation spaces."""
+    scenarios = ScenarioSet(training_spec(campaign, scenario_seed, n_scenarios, compensation))
+    env_spec = core.make_env_spec(scenarios.model, ticks_per_step, pre_roll, exposure)
+    scales = core.make_scales(env_spec, scenarios.constants.params, error_scale_arcsec, action_penalty)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    observation_space = spaces.Box(core.OBS_LOW, core.OBS_HIGH, dtype=np.float32)
+    return scenarios, env_spec, scales, action_space, observation_space
 
 
 class DerotatorEnv(gym.Env):
@@ -104,12 +127,9 @@ class DerotatorEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.scenarios = ScenarioSet(training_spec(campaign, scenario_seed, n_scenarios, compensation))
-        self.env_spec = core.make_env_spec(self.scenarios.model, ticks_per_step, pre_roll, exposure)
-        self.scales = core.make_scales(self.env_spec, self.scenarios.constants.params, error_scale_arcsec,
-                                       action_penalty)
-        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.observation_space = spaces.Box(core.OBS_LOW, core.OBS_HIGH, dtype=np.float32)
+        (self.scenarios, self.env_spec, self.scales, self.action_space,
+         self.observation_space) = build_env_parts(campaign, scenario_seed, n_scenarios, ticks_per_step, pre_roll,
+                                                   exposure, error_scale_arcsec, action_penalty, compensation)
         self._state = None
         self._scenario = None
         self._errors: list[float] = []
@@ -191,4 +211,4 @@ def render_errors(errors_arcsec: np.ndarray, env_spec) -> np.ndarray:
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-__all__ = ["DerotatorEnv", "EPISODE_STEPS", "draw_scenario", "render_errors"]
+__all__ = ["DerotatorEnv", "EPISODE_STEPS", "build_env_parts", "draw_scenario", "render_errors"]

@@ -18,15 +18,14 @@ infos with "terminal_observation" and "TimeLimit.truncated").
 from __future__ import annotations
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from jaxsim import ARCSEC
 from jaxsim.rl import core
-from jaxsim.rl.scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
+from jaxsim.rl.scenarios import TRAIN_SCENARIOS, TRAIN_SEED
 
-from .derotator import draw_scenario
+from .derotator import build_env_parts, draw_scenario
 
 
 def _stack(scenarios):
@@ -49,12 +48,10 @@ class DerotatorVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.render_mode = None
-        self.scenarios = ScenarioSet(training_spec(campaign, scenario_seed, n_scenarios, compensation))
-        self.env_spec = core.make_env_spec(self.scenarios.model, ticks_per_step, pre_roll, exposure)
-        self.scales = core.make_scales(self.env_spec, self.scenarios.constants.params, error_scale_arcsec,
-                                       action_penalty)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.single_observation_space = spaces.Box(core.OBS_LOW, core.OBS_HIGH, dtype=np.float32)
+        (self.scenarios, self.env_spec, self.scales, self.single_action_space,
+         self.single_observation_space) = build_env_parts(campaign, scenario_seed, n_scenarios, ticks_per_step,
+                                                          pre_roll, exposure, error_scale_arcsec, action_penalty,
+                                                          compensation)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._sharding = _lane_sharding(self.num_envs) if shard else None

@@ -46,12 +46,10 @@ from __future__ import annotations
 import os
 import sys
 
-from jaxsim.commands import nonnegative_int, positive_int  # noqa: F401
+from jaxsim.commands import nonnegative_int, positive_int, restart_with_host_devices  # noqa: F401
 
 NAME = "campaign"
 HELP = "Monte-Carlo campaign over the sky and the friction: results.nc + summary.json"
-_REEXEC = "DEROT_CAMPAIGN_REEXEC"
-_DEVICE_FLAG = "--xla_force_host_platform_device_count"
 
 
 
@@ -91,37 +89,6 @@ def add_arguments(p):
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary lines")
 
 
-def _device_flags(n: int) -> str:
-    """XLA_FLAGS for `n` host devices plus derot bench's CPU code generation (512-bit vectors, no
-    YNNPACK for the substep's small dots: ~1.45x on a campaign block here, results bit-identical);
-    flags already in XLA_FLAGS win. CPU-only flags: a GPU backend ignores them."""
-    from jaxsim.bench import XLA_HOST_FLAGS
-
-    current = os.environ.get("XLA_FLAGS", "")
-    wanted = [f.format(n=n) for f in XLA_HOST_FLAGS if n > 1 or _DEVICE_FLAG not in f]
-    missing = [f for f in wanted if f.split("=")[0] not in current]
-    return " ".join([current, *missing]).strip()
-
-
-def _maybe_reexec(n_devices: int) -> None:
-    """Start again with XLA_FLAGS asking for `n_devices` host devices, if JAX started without them."""
-    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
-
-    wanted = _device_flags(n_devices)
-    if wanted == os.environ.get("XLA_FLAGS", ""):
-        return
-    if not xla_bridge.backends_are_initialized():
-        os.environ["XLA_FLAGS"] = wanted
-        return
-    if (os.environ.get(_REEXEC) or os.path.basename(sys.argv[0]) not in ("derot", "cli.py")
-            or "campaign" not in sys.argv[1:]):
-        return  # called from Python (tests, scripts): run on the devices there are
-    sys.stdout.flush()
-    sys.stderr.flush()
-    env = dict(os.environ, XLA_FLAGS=wanted, **{_REEXEC: "1"})
-    os.execve(sys.executable, [sys.executable, "-m", "jaxsim.cli", *sys.argv[1:]], env)
-
-
 def execute(args):
     """Run the campaign the parsed arguments describe; returns (CampaignResult, output directory)."""
     from pathlib import Path
@@ -130,7 +97,7 @@ def execute(args):
 
     dask = args.workers is not None or args.scheduler is not None
     if not dask:  # on Dask this process only writes the files; the workers get one device each
-        _maybe_reexec(args.devices)
+        restart_with_host_devices(NAME, args.devices)
 
     from jaxsim.campaign import CampaignError, load_spec, run_campaign, with_overrides
     from jaxsim.campaign.results import read_manifest

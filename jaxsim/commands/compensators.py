@@ -21,10 +21,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 
-from . import nonnegative_int, positive_int
+from . import nonnegative_int, positive_int, restart_with_host_devices
 
 NAME = "compensators"
 HELP = "classical vs LuGre vs learned friction compensators on held-out scenarios, with paired statistics"
@@ -51,10 +50,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scenario-seed", type=nonnegative_int, default=0,
                         help="campaign seed of the held-out scenarios (default 0; must differ from the models' "
                              "training seed)")
-    parser.add_argument("--pre-roll", type=_seconds, default=10.0,
-                        help="s tracked from rest before the exposure, not counted (default 10, the campaign's)")
-    parser.add_argument("--exposure", type=_seconds, default=120.0,
-                        help="s of exposure over which rms and PtV are taken (default 120, the campaign's)")
+    from ..campaign.spec import CampaignSpec
+
+    pre_roll, exposure = CampaignSpec.pre_roll, CampaignSpec.exposure  # the campaign's defaults, s
+    parser.add_argument("--pre-roll", type=_seconds, default=pre_roll,
+                        help=f"s tracked from rest before the exposure, not counted (default {pre_roll:g}, the campaign's)")
+    parser.add_argument("--exposure", type=_seconds, default=exposure,
+                        help=f"s of exposure over which rms and PtV are taken (default {exposure:g}, the campaign's)")
     parser.add_argument("--lanes", type=positive_int, default=1024, help="scenarios per compiled call (default 1024)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write results.json, scenarios.csv, cdf.png, paired_differences.png here")
@@ -65,35 +67,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-_REEXEC = "DEROT_COMPENSATORS_REEXEC"
-
-
-def _maybe_reexec(n_devices: int) -> None:
-    """Start again with XLA_FLAGS asking for `n_devices` host devices (and derot bench's CPU code generation),
-    if JAX started without them; called from Python (tests) it runs on the devices there are."""
-    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
-
-    from ..bench import host_device_flags
-
-    wanted = host_device_flags(n_devices) if n_devices > 1 else os.environ.get("XLA_FLAGS", "")
-    if wanted == os.environ.get("XLA_FLAGS", ""):
-        return
-    if not xla_bridge.backends_are_initialized():
-        os.environ["XLA_FLAGS"] = wanted
-        return
-    if (os.environ.get(_REEXEC) or os.path.basename(sys.argv[0]) not in ("derot", "cli.py")
-            or NAME not in sys.argv[1:]):
-        return
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os.execve(sys.executable, [sys.executable, "-m", "jaxsim.cli", *sys.argv[1:]],
-              dict(os.environ, XLA_FLAGS=wanted, **{_REEXEC: "1"}))
-
-
 def run(args) -> int:
     from ..cli import UserError
 
-    _maybe_reexec(args.devices)
+    restart_with_host_devices(NAME, args.devices)
     from ..rl.compare import public, run_comparison, shipped_models, write_outputs
 
     models = [str(m) for m in shipped_models()] if args.models is None else args.models

@@ -48,8 +48,10 @@ def add_arguments(parser) -> None:
     t.add_argument("--compensation", choices=("none", "lugre"), default="none",
                    help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
                         "on the model-based LuGre compensation)")
-    t.add_argument("--exposure", type=float, default=10.0,
-                   help="s of episode from rest (default 10: 2000 steps of 5 ms)")
+    from ..rl.core import EXPOSURE, TICKS_PER_STEP
+
+    t.add_argument("--exposure", type=float, default=EXPOSURE,
+                   help=f"s of episode from rest (default {EXPOSURE:g}: steps of {TICKS_PER_STEP} controller periods)")
     t.add_argument("--validate-every", type=nonnegative_int, default=25,
                    help="diffsim: measure the environment return on 32 fixed training scenarios every this many "
                         "iterations and keep the best policy (default 25; 0: off, the last policy)")

@@ -108,3 +108,14 @@ def all_effects_model(config=None, noise: bool = True):
     from jaxsim.model import make_model
 
     return make_model(config or load_config("test_stand"), effects={name: {} for name in sorted(REGISTRY)}, noise=noise)
+
+
+def run_campaign_from_text(tmp_path_factory, prefix: str, filename: str, text: str):
+    """Write a campaign file into a fresh directory, run it in process into DIR/base: (directory, path, spec, result)."""
+    from jaxsim.campaign import load_spec, run_campaign
+
+    directory = tmp_path_factory.mktemp(prefix)
+    path = directory / filename
+    path.write_text(text, encoding="utf-8")
+    spec = load_spec(path)
+    return directory, path, spec, run_campaign(spec, directory / "base", quiet=True)

@@ -18,6 +18,7 @@ import jax
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import run_campaign_from_text
 
 from jaxsim import ARCSEC
 from jaxsim.campaign import load_spec, run_campaign, run_chunk
@@ -61,11 +62,7 @@ SATURATING = [s for s in range(24) if (s // 2) % 2 == 1 and s not in ZENITH]  # 
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
-    directory = tmp_path_factory.mktemp("campaign")
-    path = directory / "small.toml"
-    path.write_text(SMALL, encoding="utf-8")
-    spec = load_spec(path)
-    result = run_campaign(spec, directory / "base", quiet=True)
+    directory, path, spec, result = run_campaign_from_text(tmp_path_factory, "campaign", "small.toml", SMALL)
     return path, spec, result, directory / "base"
 
 

@@ -13,6 +13,7 @@ import shutil
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import run_campaign_from_text
 
 from jaxsim.campaign import load_spec, run_campaign
 from jaxsim.campaign.distributed import resolve_chunk_size, worker_xla_flags
@@ -51,11 +52,7 @@ def _same(a, b) -> bool:
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    directory = tmp_path_factory.mktemp("scaleout")
-    path = directory / "tiny.toml"
-    path.write_text(TINY, encoding="utf-8")
-    spec = load_spec(path)
-    run_campaign(spec, directory / "base", quiet=True)
+    directory, path, spec, _ = run_campaign_from_text(tmp_path_factory, "scaleout", "tiny.toml", TINY)
     mp = pytest.MonkeyPatch()  # inherited by the spawned workers, not read by this process's JAX
     mp.setenv("JAX_COMPILATION_CACHE_DIR", str(directory / "jax-cache"))
     mp.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")

@@ -95,18 +95,29 @@ class BristleStep:
     Deff >= 0, so treating v* implicitly keeps the step unconditionally stable.
     """
 
-    def __init__(self, levels: dict, z, v_n, h):
+    def __init__(self, levels: dict, z, v_n, h, _levels_at=None):
         sigma0 = levels["bristle_stiffness"]
-        sigma1 = microdamping(levels, v_n)
-        g = stribeck_level(levels, v_n)
+        # g(v) and sigma1(v) at v_n, or (`_levels_at`, see `at_velocity`) taken from a nearby velocity.
+        g, sigma1 = _levels_at if _levels_at is not None else (stribeck_level(levels, v_n), microdamping(levels, v_n))
         # No dry friction (g = 0, allowed by the schema): the bristles relax at once.
         a = jnp.where(g > 0, sigma0 * jnp.abs(v_n) / jnp.where(g > 0, g, 1.0), jnp.inf)
         x = a * h
         self.phi, psi, self.E = _phi_psi_exp(x)
         self.h = h
+        self.levels, self.g, self.sigma1 = levels, g, sigma1
         self.z = z
         self.T0 = sigma0 * self.phi * z + sigma1 * (self.E - 1.0) * z / h
         self.Deff = sigma0 * h * psi + sigma1 * self.phi + levels["viscous"]
+
+    def at_velocity(self, z, v_n, levels: dict | None = None) -> BristleStep:
+        """The step from (z, v_n) with this step's Stribeck level g (smooth in v) held: the
+        relaxation rate sigma0 |v_n| / g and the micro-damping sigma1(v_n) re-evaluated, two
+        transcendental calls instead of five. For a predictor, from the previous substep's
+        corrector, h/2 away: |v| (with its kink at v = 0) and sigma1 (which changes by orders of
+        magnitude within vd = 1e-4 rad/s at breakaway) are exact, g is off by O(h dv/dt)
+        (`levels`: current levels, for sigma0, sigma1 and Fv; default: this step's)."""
+        levels = self.levels if levels is None else levels
+        return BristleStep(levels, z, v_n, self.h, (self.g, microdamping(levels, v_n)))
 
     def mean_torque(self, v_star):
         return self.T0 + self.Deff * v_star

@@ -51,15 +51,28 @@ class Mechanics(NamedTuple):
 
 
 def matvec(A, x):
-    """A @ x for the small (n <= 4) matrices of the drive train, written elementwise:
-    XLA fuses it with its neighbours, where a dot would be a separate kernel per
-    product (derot bench: the 16 products per tick were a fifth of its time)."""
-    return jnp.sum(A * x[..., None, :], axis=-1)
+    """A @ x for the small (n <= 4) matrices of the drive train, unrolled into its n^2 products
+    and sums: elementwise operations that XLA fuses with their neighbours. A dot is a separate
+    kernel per product, and jnp.sum over the minor axis of length n a reduction kernel that
+    cannot fuse into its consumers (micado campaign tick, jax.profiler: ~18 reductions per
+    tick; unrolled, the tick is ~5 % faster)."""
+    n = x.shape[-1]
+    return jnp.stack([_sum([A[..., i, j] * x[..., j] for j in range(n)]) for i in range(n)], axis=-1)
 
 
 def dot(a, x):
-    """a . x over the last axis, elementwise (see matvec)."""
-    return jnp.sum(a * x, axis=-1)
+    """a . x over the last axis, unrolled (see matvec)."""
+    n = max(a.shape[-1], x.shape[-1])
+    a = jnp.broadcast_to(a, a.shape[:-1] + (n,))
+    x = jnp.broadcast_to(x, x.shape[:-1] + (n,))
+    return _sum([a[..., i] * x[..., i] for i in range(n)])
+
+
+def _sum(terms):
+    total = terms[0]
+    for term in terms[1:]:
+        total = total + term
+    return total
 
 
 def build_mechanics(structure: Structure, p: dict) -> Mechanics:

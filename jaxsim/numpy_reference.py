@@ -162,21 +162,23 @@ def _psi(x):
     return np.where(small, 0.5 - x / 6.0 + x * x / 24.0, (1.0 + np.expm1(-xs) / xs) / xs)
 
 
-def _bristle(lv: dict, z, v, h):
-    """(E, phi, T0, Deff) of jaxsim.friction.BristleStep, vectorised."""
+def _bristle(lv: dict, z, v, h, g=None):
+    """(E, phi, T0, Deff, g) of jaxsim.friction.BristleStep, vectorised; `g` given: the Stribeck
+    level held (BristleStep.at_velocity, the predictor after a period's first substep)."""
     sigma0 = lv["bristle_stiffness"]
     sigma1 = lv["bristle_damping"] * np.exp(-((v / lv["microdamping_velocity"]) ** 2))
-    ax = np.abs(v / lv["stribeck_velocity"])
-    positive = ax > 0
-    shape = np.where(positive, np.where(positive, ax, 1.0) ** lv["stribeck_exponent"], 0.0)
-    g = lv["coulomb"] + (lv["stiction"] - lv["coulomb"]) * np.exp(-shape)
+    if g is None:
+        ax = np.abs(v / lv["stribeck_velocity"])
+        positive = ax > 0
+        shape = np.where(positive, np.where(positive, ax, 1.0) ** lv["stribeck_exponent"], 0.0)
+        g = lv["coulomb"] + (lv["stiction"] - lv["coulomb"]) * np.exp(-shape)
     a = np.where(g > 0, sigma0 * np.abs(v) / np.where(g > 0, g, 1.0), np.inf)
     x = a * h
     E = np.exp(-x)
     phi = _phi(x)
     T0 = sigma0 * phi * z + sigma1 * (E - 1.0) * z / h
     Deff = sigma0 * h * _psi(x) + sigma1 * phi + lv["viscous"]
-    return E, phi, T0, Deff
+    return E, phi, T0, Deff, g
 
 
 def _solve(c: Constants, A0invT, base, b_dp, om_mean, T0, Deff):
@@ -260,7 +262,7 @@ def run_vectorised(model, params: dict, profile: str, profile_p: dict, n_ticks: 
             ev = om_cmd - om_meas
             torque = ct["velocity_gain"] * ev + iv + ff_alpha * alpha
             if c.lugre_compensation:
-                E_c, phi_c, T0_c, Deff_c = _bristle(cp, zhat, omega, T)
+                E_c, phi_c, T0_c, Deff_c, _ = _bristle(cp, zhat, omega, T)
                 torque = torque + (T0_c + Deff_c * omega)
                 zhat = E_c * zhat + T * phi_c * omega
             hold = (np.abs(torque) >= limit) & (np.sign(ev) == np.sign(torque))
@@ -278,6 +280,7 @@ def run_vectorised(model, params: dict, profile: str, profile_p: dict, n_ticks: 
             t = dt(k) * T
             om0 = omega
             friction = zero
+            g_held = None
             for j in range(S):
                 th1, om1, al1 = reference(profile, pp, t + dt(j + 1) * h)
                 tau_mean = tau_cmd + (tau - tau_cmd) * phi_tau
@@ -289,9 +292,10 @@ def run_vectorised(model, params: dict, profile: str, profile_p: dict, n_ticks: 
                 base = (dp @ A1T
                         + h * (force - c.Dr * om_mean[:, None] - dq @ KT)
                         - c.Mr * (om1 - om0)[:, None])
-                # Predictor (bristle rate at v_n), corrector (at the predicted mean velocity).
-                _, v_pred = _solve(c, A0invT, base, b_dp, om_mean, *_bristle(fr, z, v, h)[2:])
-                E, phi, T0, Deff = _bristle(fr, z, v_pred, h)
+                # Predictor (bristle rate at v_n; after the first substep with the previous
+                # corrector's Stribeck level), corrector (at the predicted mean velocity).
+                _, v_pred = _solve(c, A0invT, base, b_dp, om_mean, *_bristle(fr, z, v, h, g_held)[2:4])
+                E, phi, T0, Deff, g_held = _bristle(fr, z, v_pred, h)
                 dp_next, v_star = _solve(c, A0invT, base, b_dp, om_mean, T0, Deff)
                 dq = dq + 0.5 * h * (dp + dp_next)
                 friction = T0 + Deff * v_star
@@ -326,12 +330,13 @@ def _psi_f(x):
     return 0.5 - x / 6.0 + x * x / 24.0 if x < 1e-3 else (1.0 + math.expm1(-x) / x) / x
 
 
-def _bristle_f(lv, z, v, h):
+def _bristle_f(lv, z, v, h, g=None):
     sigma0 = lv["bristle_stiffness"]
     sigma1 = lv["bristle_damping"] * math.exp(-((v / lv["microdamping_velocity"]) ** 2))
-    ax = abs(v / lv["stribeck_velocity"])
-    shape = ax ** lv["stribeck_exponent"] if ax > 0 else 0.0
-    g = lv["coulomb"] + (lv["stiction"] - lv["coulomb"]) * math.exp(-shape)
+    if g is None:
+        ax = abs(v / lv["stribeck_velocity"])
+        shape = ax ** lv["stribeck_exponent"] if ax > 0 else 0.0
+        g = lv["coulomb"] + (lv["stiction"] - lv["coulomb"]) * math.exp(-shape)
     if g > 0:
         x = sigma0 * abs(v) / g * h
         E, phi = math.exp(-x), _phi_f(x)
@@ -340,7 +345,7 @@ def _bristle_f(lv, z, v, h):
         E, phi, psi = 0.0, 0.0, 0.0
     T0 = sigma0 * phi * z + sigma1 * (E - 1.0) * z / h
     Deff = sigma0 * h * psi + sigma1 * phi + lv["viscous"]
-    return E, phi, T0, Deff
+    return E, phi, T0, Deff, g
 
 
 def _quantise_f(offset, value, step):
@@ -405,7 +410,7 @@ def run_loop(model, params: dict, profile: str, profile_p: dict, n_ticks: int, n
         ev = om_cmd - om_meas
         torque = ct["velocity_gain"] * ev + iv + ff_alpha * alpha
         if c.lugre_compensation:
-            E_c, phi_c, T0_c, Deff_c = _bristle_f(cp, zhat, omega, T)
+            E_c, phi_c, T0_c, Deff_c, _ = _bristle_f(cp, zhat, omega, T)
             torque += T0_c + Deff_c * omega
             zhat = E_c * zhat + T * phi_c * omega
         if not (abs(torque) >= limit and _sign(ev) == _sign(torque)):
@@ -416,6 +421,7 @@ def run_loop(model, params: dict, profile: str, profile_p: dict, n_ticks: int, n
         instrument_error = -sum(gear[i] * dq[i] for i in rn)
         t = float(k) * T
         om0 = omega
+        g_held = None
         for j in range(S):
             th1, om1, al1 = reference(profile, pp, t + (j + 1) * h, xp=math)
             tau_mean = tau_cmd + (tau - tau_cmd) * phi_tau
@@ -426,10 +432,11 @@ def run_loop(model, params: dict, profile: str, profile_p: dict, n_ticks: int, n
             base = [sum(A1[i][m] * dp[m] for m in rn)
                     + h * (tau_mean * Bv[i] - Dr[i] * om_mean - sum(K[i][m] * dq[m] for m in rn))
                     - Mr[i] * dom for i in rn]
-            # Predictor (bristle rate at v_n), then corrector (at the predicted mean velocity).
+            # Predictor (bristle rate at v_n; after the first substep with the previous corrector's
+            # Stribeck level), then corrector (at the predicted mean velocity).
             v_eval = om0 + b_dp
-            for _ in range(2):
-                E, phi, T0, Deff = _bristle_f(fr, z, v_eval, h)
+            for corrector in (False, True):
+                E, phi, T0, Deff, g = _bristle_f(fr, z, v_eval, h, None if corrector else g_held)
                 beta = 0.5 * h * Deff
                 fric_rhs = T0 + Deff * om_mean
                 rhs = [base[i] - h * b[i] * fric_rhs - beta * b[i] * b_dp for i in rn]
@@ -437,7 +444,7 @@ def run_loop(model, params: dict, profile: str, profile_p: dict, n_ticks: int, n
                 corr = beta * sum(b[i] * y[i] for i in rn) / (1.0 + beta * s)
                 dp_next = [y[i] - A0inv_b[i] * corr for i in rn]
                 v_eval = om_mean + 0.5 * (b_dp + sum(b[i] * dp_next[i] for i in rn))
-            v_star = v_eval
+            v_star, g_held = v_eval, g
             dq = [dq[i] + 0.5 * h * (dp[i] + dp_next[i]) for i in rn]
             z = E * z + h * phi * v_star
             dp = dp_next

@@ -79,6 +79,10 @@ class Integrator(NamedTuple):
     s: jnp.ndarray  # b^T A0inv b
     Dr: jnp.ndarray  # D r (damping of the rigid reference motion)
     Mr: jnp.ndarray  # M r
+    # Motor torque lag over a substep, x = h / time constant: constant per scenario, so computed
+    # here once and not in every substep (two transcendental evaluations each).
+    lag_phi: jnp.ndarray  # (1 - exp(-x)) / x: weight of the torque change in the mean over h
+    lag_exp: jnp.ndarray  # exp(-x)
 
 
 def make_integrator(model, params: dict) -> Integrator:
@@ -87,8 +91,10 @@ def make_integrator(model, params: dict) -> Integrator:
     A0 = mech.M + 0.5 * h * mech.D + 0.25 * h * h * mech.K
     A0inv = jnp.linalg.inv(A0)
     A0inv_b = A0inv @ mech.b
+    x = h / params["motor"]["torque_time_constant"]
     return Integrator(mech=mech, h=h, A0inv=A0inv, A1=mech.M - 0.5 * h * mech.D - 0.25 * h * h * mech.K,
-                      A0inv_b=A0inv_b, s=dot(mech.b, A0inv_b), Dr=mech.D @ mech.r, Mr=mech.M @ mech.r)
+                      A0inv_b=A0inv_b, s=dot(mech.b, A0inv_b), Dr=mech.D @ mech.r, Mr=mech.M @ mech.r,
+                      lag_phi=_phi(x), lag_exp=jnp.exp(-x))
 
 
 def initial_state(model, params: dict) -> PlantState:
@@ -107,37 +113,64 @@ def initial_state(model, params: dict) -> PlantState:
 
 
 def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, t, tau_mean, h) -> EffectContext:
+    """What the effects see at the start of a step of length h."""
     mech = integ.mech
-    v = ref.omega + dot(mech.b, state.dp)
-    twist = dot(mech.mesh, state.dq + 0.5 * h * state.dp)  # mid-step estimate
     return EffectContext(
         t=t,
         theta=ref.theta + dot(mech.b, state.dq),
-        v=v,
+        v=ref.omega + dot(mech.b, state.dp),
         theta_gear=ref.theta + dot(mech.gear, state.dq),
         theta_motor=mech.ratio * ref.theta + dot(mech.motor, state.dq),
-        mesh_twist=twist,
+        mesh_twist=dot(mech.mesh, state.dq + 0.5 * h * state.dp),  # mid-step estimate
         tau_motor=tau_mean,
     )
 
 
-def friction_levels(model, params: dict, ctx: EffectContext) -> dict:
-    levels = params["friction"]
+def friction_levels(model, params: dict, ctx: EffectContext, tick_levels: dict | None = None) -> dict:
+    """Friction levels at a substep: the configuration's through every effect's hook, or, given
+    `tick_levels` (`tick_friction_levels` at the controller period's start), those through the
+    hooks of the effects evaluated at every substep only."""
+    levels = params["friction"] if tick_levels is None else tick_levels
     for name in model.effects:
+        effect = REGISTRY[name]
+        if tick_levels is None or not effect.levels_per_tick:
+            levels = effect.friction_levels(params["effects"][name], ctx, levels)
+    return levels
+
+
+def tick_friction_levels(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t):
+    """The configuration's friction levels through the effects evaluated once per controller period
+    (`Effect.levels_per_tick`), at its start; None when the model has none (nothing to hold)."""
+    names = [name for name in model.effects if REGISTRY[name].levels_per_tick]
+    if not names:
+        return None
+    ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
+    levels = params["friction"]
+    for name in names:
         levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
     return levels
 
 
 def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau_command,
-                  t, ref0: Reference, ref1: Reference):
+                  t, ref0: Reference, ref1: Reference, tick_levels: dict | None = None):
     """Advance the plant by one substep h with the motor torque command held.
 
+    `tick_levels`: the friction levels of the per-period effects (`tick_friction_levels`), held
+    over the controller period (None: every effect evaluated at this substep).
     Returns (new state, mean bearing friction torque over the substep in N m)."""
+    new, friction, _ = substep(model, params, integ, state, tau_command, t, ref0, ref1, tick_levels)
+    return new, friction
+
+
+def substep(model, params: dict, integ: Integrator, state: PlantState, tau_command, t, ref0: Reference,
+            ref1: Reference, tick_levels: dict | None = None, previous: BristleStep | None = None):
+    """`plant_substep`, also returning the corrector's `BristleStep`; given the previous substep's
+    (`previous`), its frozen relaxation rate serves this substep's predictor instead of a new
+    evaluation at v_n (closed_loop_tick: within a controller period)."""
     mech, h = integ.mech, integ.h
     # Torque loop: first-order lag, exact for a held command; mean torque over h.
-    x = h / params["motor"]["torque_time_constant"]
-    tau_mean = tau_command + (state.tau - tau_command) * _phi(x)
-    tau_next = tau_command + (state.tau - tau_command) * jnp.exp(-x)
+    tau_mean = tau_command + (state.tau - tau_command) * integ.lag_phi
+    tau_next = tau_command + (state.tau - tau_command) * integ.lag_exp
 
     ctx = effect_context(model, integ, state, ref0, t, tau_mean, h)
     force = mech.B * tau_mean
@@ -145,7 +178,7 @@ def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau
         f = REGISTRY[name].force(params["effects"][name], ctx, params, mech)
         if f is not None:
             force = force + f
-    levels = friction_levels(model, params, ctx)
+    levels = friction_levels(model, params, ctx, tick_levels)
 
     omega_mean = 0.5 * (ref0.omega + ref1.omega)
     b_dp = dot(mech.b, state.dp)
@@ -154,7 +187,6 @@ def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau
             - integ.Mr * (ref1.omega - ref0.omega))
 
     def solve(bristle):
-        # Trapezoidal step with the friction's velocity term implicit: (A0 + beta b b^T) dp' = rhs.
         beta = 0.5 * h * bristle.Deff
         rhs = base - h * mech.b * (bristle.T0 + bristle.Deff * omega_mean) - beta * mech.b * b_dp
         y = matvec(integ.A0inv, rhs)
@@ -164,13 +196,18 @@ def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau
     # Predictor: bristle relaxation rate and micro-damping at v_n; corrector: at the
     # predicted mean velocity v*. Both solves are implicit (stable for any rate); the
     # corrector makes the step second order (docs/integration-accuracy.md).
-    _, v_pred = solve(BristleStep(levels, state.z, ctx.v, h))
+    # Within a period, the predictor holds the Stribeck level and micro-damping of the previous
+    # substep's corrector (at its mean velocity, h/2 before v_n) and re-evaluates only the
+    # relaxation rate at v_n (BristleStep.at_velocity): one transcendental instead of five.
+    predictor = (BristleStep(levels, state.z, ctx.v, h) if previous is None
+                 else previous.at_velocity(state.z, ctx.v, levels))
+    _, v_pred = solve(predictor)
     bristle = BristleStep(levels, state.z, v_pred, h)
     dp_next, v_star = solve(bristle)
     dq_next = state.dq + 0.5 * h * (state.dp + dp_next)
     friction = bristle.mean_torque(v_star)
     z_next = bristle.next_z(v_star)
-    return PlantState(dq=dq_next, dp=dp_next, z=z_next, tau=tau_next), friction
+    return PlantState(dq=dq_next, dp=dp_next, z=z_next, tau=tau_next), friction, bristle
 
 
 class Measurement(NamedTuple):

@@ -63,6 +63,13 @@ def _prepare_field(p):
 _PREPARE = {"field": _prepare_field}
 
 
+# Profiles smooth on the scale of a few tens of controller periods whatever their parameters: their
+# reference may be evaluated exactly every simulate.NOISE_CHUNK ticks and interpolated between
+# (simulate.run_ticks). The field track follows the Earth's rotation; the others have periods and
+# frequencies that a user may set to anything, so they are evaluated at every tick.
+SMOOTH_PROFILES = frozenset({"field"})
+
+
 def prepare(name: str, p: dict) -> dict:
     """`p` with the constants of profile `name` that do not change along the track added."""
     return _PREPARE[name](p) if name in _PREPARE else p

@@ -16,11 +16,21 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.extend.random import threefry_2x32
 
 from .controller import ControllerState, controller_step, initial_controller_state
 from .mechanics import dot
-from .plant import PlantState, Reference, initial_state, interpolate_reference, make_integrator, measure, plant_substep
-from .profiles import PROFILES, evaluate, prepare
+from .plant import (
+    PlantState,
+    Reference,
+    initial_state,
+    interpolate_reference,
+    make_integrator,
+    measure,
+    substep,
+    tick_friction_levels,
+)
+from .profiles import PROFILES, SMOOTH_PROFILES, evaluate, prepare
 
 
 class Trace(NamedTuple):
@@ -71,13 +81,28 @@ def initial_summary(dtype) -> Summary:
     return Summary(count, zero, zero, low, high, zero, zero, jnp.ones((), bool), zero, zero, low, high, zero, count)
 
 
-NOISE_CHUNK = 16  # ticks whose sensor noise is drawn at once (run_ticks)
+NOISE_CHUNK = 16  # ticks whose sensor noise (and, for smooth profiles, reference) run_ticks prepares at once
+_NOISE_WORD = 0x6E6F6973  # second counter word of the noise hash ("nois"); the first is the tick index
 
 
 def _tick_noise(model, key, k, dtype):
+    """Two standard normals for tick k: one threefry block (counter = (k, _NOISE_WORD)) under the
+    scenario's key, its two 32-bit words turned into float32 normals by the inverse error function.
+
+    One hash per tick, where jax.random.normal(fold_in(key, k), (2,), float64) takes three (the
+    fold_in, then 64 bits per float64) and a float64 erf_inv (derot bench: ~60 ns of a ~560 ns
+    micado tick, against ~10). float32 normals are ample for sensor noise: 24-bit uniforms give
+    normals to 5.3 sigma, each with 1e-7 relative rounding, scaled by noise of nrad."""
     if not model.noise:
         return jnp.zeros(2, dtype)
-    return jax.random.normal(jax.random.fold_in(key, k), (2,), dtype)
+    data = jax.random.key_data(key)
+    if data.shape[-1] != 2:  # not a threefry key: the generic (slower) draw
+        return jax.random.normal(jax.random.fold_in(key, k), (2,), jnp.float32).astype(dtype)
+    k = jnp.asarray(k).astype(jnp.uint32)
+    bits = threefry_2x32(data, jnp.stack([k, jnp.full_like(k, _NOISE_WORD)]))
+    # The top 24 bits, centred in their bins: u uniform in (-1, 1), symmetric, never +-1.
+    u = ((bits >> 8).astype(jnp.float32) + 0.5) * jnp.float32(2.0**-23) - 1.0
+    return (jnp.sqrt(jnp.float32(2.0)) * jax.scipy.special.erfinv(u)).astype(dtype)
 
 
 class Carry(NamedTuple):
@@ -87,29 +112,40 @@ class Carry(NamedTuple):
     controller: ControllerState
     ref: Reference  # reference at the start of the next tick
     summary: Summary
+    # The reference at the end of the next tick, evaluated one tick ahead: as a value of the loop
+    # carry it is computed once and stored, where XLA on CPU would fuse its evaluation (sin, or the
+    # field track's atan2/arcsin: scalar library calls) into every consumer at the substeps and
+    # evaluate it many times per tick (jax.lax.optimization_barrier does not survive XLA's CPU
+    # pipeline). Test stand, 4 substeps: 3x the tick's cost (jax.profiler).
+    ref_next: Reference
 
 
 def initial_carry(model, params: dict, profile: str, profile_p: dict) -> Carry:
     """At rest on the reference at t = 0."""
     dtype = jnp.result_type(params["load"]["inertia"])
-    ref0 = evaluate(PROFILES[profile][0], profile_p, jnp.zeros((), dtype))
-    return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, initial_summary(dtype))
+    theta_fn = PROFILES[profile][0]
+    t0 = jnp.zeros((), dtype)
+    ref0 = evaluate(theta_fn, profile_p, t0)
+    ref1 = evaluate(theta_fn, profile_p, t0 + jnp.asarray(model.dt, dtype))
+    return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, initial_summary(dtype),
+                 ref1)
 
 
 def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, carry: Carry, k, noise,
-                     record: bool = True, tau_extra=None):
+                     record: bool = True, tau_extra=None, ref_after: Reference | None = None):
     """One controller period of the closed loop: sensors -> controller -> `model.substeps` plant substeps.
 
     `k` is the tick index (t = k dt), `noise` two standard normals (encoder, torque sensor;
     ignored without `model.noise`), `integ` = `make_integrator(model, params)`, `tau_extra`
     an external torque (N m, motor shaft) added to the command before saturation (a learned
-    compensator's action; None: none). Pure: returns (next carry, `Trace` row or None). The
+    compensator's action; None: none), `ref_after` the reference at t = (k + 2) dt, for the
+    next tick (None: evaluated here). Pure: returns (next carry, `Trace` row or None). The
     building block of `run_ticks` and of the gymnasium environment (envs/)."""
     theta_fn = PROFILES[profile][0]
     dtype = jnp.result_type(params["load"]["inertia"])
     mech = integ.mech
     T = jnp.asarray(model.dt, dtype)
-    state, cstate, ref, acc = carry
+    state, cstate, ref, acc, ref_end = carry
     t = jnp.asarray(k).astype(dtype) * T
     meas = measure(model, params, integ, state, ref, t, noise)
     cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio, tau_extra)
@@ -117,17 +153,19 @@ def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, 
     r0 = ref
     friction = jnp.zeros((), dtype)
     # The reference exactly at the end of the period (the next tick's, which the controller
-    # sees), interpolated at the substep points between (plant.interpolate_reference).
-    ref_end = evaluate(theta_fn, profile_p, t + T)
-    # Materialised once: XLA on CPU would otherwise fuse the profile (atan2, arcsin: scalar
-    # library calls) into each consumer and evaluate it several times per tick (field track
-    # with per-scenario dec/ha: 190 instead of 45 ns per scenario-step, jax.profiler A/B).
-    ref_end = Reference(*jax.lax.optimization_barrier(tuple(ref_end)))
+    # sees) comes from the carry; between, it is interpolated at the substep points
+    # (plant.interpolate_reference). The one after it is evaluated here for the next tick.
+    if ref_after is None:
+        ref_after = evaluate(theta_fn, profile_p, (jnp.asarray(k) + 1).astype(dtype) * T + T)
+    # Friction levels of the slowly varying effects (position, time): once per period.
+    tick_levels = tick_friction_levels(model, params, integ, state, ref, t)
+    bristle = None  # the first substep's predictor evaluates the friction at v_n
     for j in range(model.substeps):
         t0 = t + j * integ.h
         last = j == model.substeps - 1
         r1 = ref_end if last else interpolate_reference(ref, ref_end, T, (j + 1) / model.substeps)
-        s, friction = plant_substep(model, params, integ, s, tau_cmd, t0, r0, r1)
+        s, friction, bristle = substep(model, params, integ, s, tau_cmd, t0, r0, r1, tick_levels,
+                                       bristle)
         r0 = r1
     encoder_error = meas.position_error
     bearing_error = -(dot(mech.b, state.dq))
@@ -156,7 +194,7 @@ def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, 
         max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + mech.b @ state.dp)),
         n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
     )
-    return Carry(s, cstate_next, r0, acc_next), out
+    return Carry(s, cstate_next, r0, acc_next, ref_after), out
 
 
 def tick_noise(model, key, k, dtype):
@@ -175,21 +213,36 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
     integ = make_integrator(model, params)
     profile_p = prepare(profile, profile_p)  # track constants once, not per substep
 
+    smooth = profile in SMOOTH_PROFILES
+    theta_fn = PROFILES[profile][0]
+    T = jnp.asarray(model.dt, dtype)
+
     def tick(carry, x):
-        k, noise = x if model.noise else (x, _tick_noise(model, key, x, dtype))
-        return closed_loop_tick(model, params, profile, profile_p, integ, carry, k, noise, record)
+        k, noise, ref_after = x
+        return closed_loop_tick(model, params, profile, profile_p, integ, carry, k, noise, record,
+                                ref_after=ref_after)
 
     ticks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
-    if not model.noise:
-        return jax.lax.scan(tick, carry, ticks)
 
-    # The sensor noise of NOISE_CHUNK ticks is drawn together, ahead of them: the same
-    # numbers as drawing it inside each tick (fold_in(key, k)), but on CPU XLA would run
-    # the threefry hash as a small loop every tick and recompute erf_inv in each consumer
-    # of the reading (derot bench: the noise then cost ~40 % of the tick).
+    # A chunk of NOISE_CHUNK ticks gets its inputs prepared together, ahead of its scan:
+    # - the sensor noise (on CPU, XLA would otherwise recompute the hash and erf_inv in each
+    #   consumer of the reading);
+    # - for a smooth profile (SMOOTH_PROFILES: the field track), the reference: evaluated exactly
+    #   once per chunk, at its far end, and by quintic Hermite interpolation
+    #   (plant.interpolate_reference) from the carried one at the ticks between. The field track
+    #   changes on time scales of minutes (a hundred seconds at the zenith limit), so over 16 ms the
+    #   interpolation error, ~(T_chunk / tau)^6, is below float64 rounding, while the track's
+    #   atan2/arcsin and their derivatives were ~65 ns of a ~560 ns micado tick.
     def chunk(carry, ks):
+        n = ks.shape[0]
         noise = jax.vmap(lambda k: _tick_noise(model, key, k, dtype))(ks)
-        return jax.lax.scan(tick, carry, (ks, noise))
+        refs = None
+        if smooth:
+            anchor = evaluate(theta_fn, profile_p, (ks[-1] + 2).astype(dtype) * T)
+            s = (jnp.arange(1, n, dtype=dtype) / n).reshape((-1,) + (1,) * jnp.ndim(anchor.theta))
+            inner = interpolate_reference(carry.ref_next, anchor, n * T, s)  # (n - 1, ...) by broadcasting
+            refs = Reference(*(jnp.concatenate([a, b[None]]) for a, b in zip(inner, anchor, strict=True)))
+        return jax.lax.scan(tick, carry, (ks, noise, refs))
 
     n_chunks, rest = divmod(n_ticks, NOISE_CHUNK)
     parts = []

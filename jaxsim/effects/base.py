@@ -44,6 +44,13 @@ class Effect:
     summary: ClassVar[str]
     parameters: ClassVar[dict[str, Param]]
     requires: ClassVar[tuple[str, ...]] = ()
+    # True for an effect whose friction_levels depends on slowly varying inputs only (angles, time;
+    # not the velocity or the torque) and multiplies levels: the closed loop then evaluates it once
+    # per controller period, at the period's start, instead of at every plant substep (the bearing
+    # turns < 1e-4 rad in a 1 ms period, so a level with K harmonics of relative amplitude a moves
+    # by < a K 1e-4 meanwhile; friction levels are held over each substep anyway). Per-period
+    # effects are applied before the per-substep ones (the shipped ones all multiply, so commute).
+    levels_per_tick: ClassVar[bool] = False
 
     def default_params(self) -> dict:
         return {k: jnp.asarray(spec.default, dtype=float) for k, spec in self.parameters.items()}

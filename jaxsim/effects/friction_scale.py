@@ -15,6 +15,7 @@ from .base import Effect, Param, same_length
 class FrictionScale(Effect):
     name = "friction_scale"
     summary = "friction simulator: Fc, Fs, Fv multiplied by a factor or a time profile (up to 4x)"
+    levels_per_tick = True  # angle / time only: once per controller period (Effect.levels_per_tick)
     parameters = {
         "factor": Param(1.0, "1", "constant factor on the friction levels"),
         "profile_time": Param((0.0,), "s", "times of the factor profile (increasing)"),

@@ -21,6 +21,7 @@ _S = 8  # sectors carried by default
 class PositionFriction(Effect):
     name = "position_friction"
     summary = "Coulomb and Stribeck levels periodic in bearing angle (Fourier + sector table)"
+    levels_per_tick = True  # angle / time only: once per controller period (Effect.levels_per_tick)
     parameters = {
         "coulomb_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fc"),
         "coulomb_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fc"),

@@ -186,12 +186,14 @@ def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, 
         min_error=jnp.minimum(acc.min_error, encoder_error),
         max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
         max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
-        finite=acc.finite & jnp.isfinite(encoder_error) & jnp.all(jnp.isfinite(s.dq)),
+        # isfinite of the sum of the angles: NaN and inf propagate through it, and it stays elementwise
+        # (jnp.all over the n angles would be a reduction kernel per tick).
+        finite=acc.finite & jnp.isfinite(encoder_error) & jnp.isfinite(dot(jnp.ones_like(mech.b), s.dq)),
         sum_instrument_error=acc.sum_instrument_error + instrument_error,
         sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
         max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
         min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
-        max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + mech.b @ state.dp)),
+        max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + dot(mech.b, state.dp))),
         n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
     )
     return Carry(s, cstate_next, r0, acc_next, ref_after), out

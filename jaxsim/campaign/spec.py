@@ -15,7 +15,7 @@ A campaign file (every key optional; an empty file is the default sky sweep)::
     compensation = "none"        # none | lugre
     noise = true                 # sensor noise
     refraction = false           # the preset track follows the apparent (refracted) altitude
-    lanes = 256                  # scenarios per compiled call (part of the results' bits)
+    lanes = 512                  # scenarios per compiled call (part of the results' bits)
     chunk_size = 0               # scenarios per chunk file; 0: from the available memory
 
     [space]                      # absent: the default sky sweep; present: only these vary
@@ -174,7 +174,7 @@ class CampaignSpec:
     compensation: str = "none"
     noise: bool = True
     refraction: bool = False
-    lanes: int = 256
+    lanes: int = 512  # per-call overhead ~7 us a tick: 512 lanes ~5 % faster than 256 (docs/campaigns.md)
     chunk_size: int = 0  # 0: auto (not part of the results, nor of the hash)
     space: tuple[Axis, ...] = ()
     source: str = "default"  # where it came from (not part of the hash)

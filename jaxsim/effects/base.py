@@ -21,6 +21,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import jax.numpy as jnp
 
+from ..fastmath import sincos
+
 
 @dataclasses.dataclass(frozen=True)
 class Param:
@@ -86,7 +88,7 @@ def harmonics(theta, k_max: int):
     Two transcendental evaluations whatever k_max: the higher harmonics by the angle-addition
     recurrence (rounding grows ~k eps, 1e-15 at k = 10). On CPU a sin/cos costs ~20 flops of a
     multiply-add, and position-dependent friction evaluated 2 x 4 x 2 of them per substep."""
-    c1, s1 = jnp.cos(theta), jnp.sin(theta)
+    s1, c1 = sincos(theta)  # vectorised arithmetic (jaxsim.fastmath): jnp.sin/cos are scalar calls on CPU
     cos_k, sin_k = [c1], [s1]
     for _ in range(k_max - 1):
         c, s = cos_k[-1], sin_k[-1]

@@ -9,6 +9,7 @@ gear's number of teeth (tooth passes per bearing revolution).
 
 import jax.numpy as jnp
 
+from ..fastmath import sincos
 from .base import Effect, Param, same_length
 
 
@@ -29,7 +30,7 @@ class MeshRipple(Effect):
         gear_teeth = transmission["gear_teeth"] if transmission is not None else 0.0
         z_g = jnp.where(p["teeth"] > 0, p["teeth"], gear_teeth)
         k = jnp.arange(1, p["amplitude"].shape[-1] + 1, dtype=jnp.result_type(ctx.theta_gear))
-        torque = jnp.sum(p["amplitude"] * jnp.sin(k * z_g * ctx.theta_gear + p["phase"]))
+        torque = jnp.sum(p["amplitude"] * sincos(k * z_g * ctx.theta_gear + p["phase"])[0])
         if transmission is None:
             return torque * mech.gear
         # T on the gear wheel, -T/N2 on the pinion: -T/N2 (e_E1 - N2 e_GC).

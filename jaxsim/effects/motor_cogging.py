@@ -8,6 +8,7 @@ an extra motor torque (through the Harmonic Drive ratio onto E1).
 
 import jax.numpy as jnp
 
+from ..fastmath import sincos
 from .base import Effect, Param, same_length
 
 
@@ -25,5 +26,5 @@ class MotorCogging(Effect):
 
     def force(self, p, ctx, params, mech):
         k = jnp.arange(1, p["amplitude"].shape[-1] + 1, dtype=jnp.result_type(ctx.theta_motor))
-        tau = jnp.sum(p["amplitude"] * jnp.sin(k * p["periods_per_rev"] * ctx.theta_motor + p["phase"]))
+        tau = jnp.sum(p["amplitude"] * sincos(k * p["periods_per_rev"] * ctx.theta_motor + p["phase"])[0])
         return tau * mech.B

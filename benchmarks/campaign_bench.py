@@ -61,14 +61,15 @@ def configure_xla(devices: int) -> str:
     return f"XLA_FLAGS={os.environ['XLA_FLAGS']}"
 
 
-def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int, seed: int):
+def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int | None, seed: int):
     import dataclasses
 
     from jaxsim.campaign import load_spec
     from jaxsim.campaign.spec import check_spec
 
-    spec = dataclasses.replace(load_spec(), name="campaign-bench", n=n, seed=seed, exposure=exposure,
-                               pre_roll=pre_roll, lanes=min(lanes, n), source="benchmarks/campaign_bench.py")
+    base = load_spec()  # the default sky sweep; lanes None: its lanes
+    spec = dataclasses.replace(base, name="campaign-bench", n=n, seed=seed, exposure=exposure, pre_roll=pre_roll,
+                               lanes=min(lanes or base.lanes, n), source="benchmarks/campaign_bench.py")
     return check_spec(spec, "benchmarks/campaign_bench.py")
 
 
@@ -150,7 +151,7 @@ def gpu_notes() -> list[str]:
         "(ignored on a GPU; there the GPUs are the devices), and the automatic chunk size reads host memory "
         "(runner.available_memory), not the GPU's.",
         "What a GPU run needs: far more lanes per compiled call (lanes is part of the spec and of the results' "
-        "bits): a scan of 130 000 ticks costs kernel launches per tick whatever the width, so 256 lanes would "
+        "bits): a scan of 130 000 ticks costs kernel launches per tick whatever the width, so 512 lanes would "
         "leave an H100 idle; lanes = 4096..10 000 (one block: the whole campaign) makes it one scan.",
         "float64 stays (angles of order pi at arcsec accuracy): fine on H100/H200-class GPUs (full-rate FP64), "
         "slow on consumer GPUs (FP64 at 1/32..1/64 rate).",
@@ -196,7 +197,8 @@ def main(argv=None) -> int:
     p.add_argument("--n", type=int, default=10_000, help="scenarios (default 10000)")
     p.add_argument("--exposure", type=float, default=120.0, help="exposure, s (default 120)")
     p.add_argument("--pre-roll", type=float, default=10.0, help="pre-roll, s (default 10, the campaign's)")
-    p.add_argument("--lanes", type=int, default=256, help="lanes per compiled call (default 256; at most n)")
+    p.add_argument("--lanes", type=int, default=None,
+                   help="lanes per compiled call (default: the default sky sweep's, 512; at most n)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--devices", type=int, default=os.cpu_count() or 1, help="CPU host devices (default: CPU count)")
     p.add_argument("--numpy-batch", type=int, default=256, help="scenarios of the numpy run (default 256)")

@@ -1,4 +1,4 @@
-"""sin and cos together, as arithmetic that XLA vectorises on CPU.
+"""sin and cos together, and log, as arithmetic that XLA vectorises on CPU.
 
 XLA on CPU evaluates float64 sin and cos as scalar library calls: 11 ns per element for the
 pair on this machine (2-core AMD EPYC, AVX-512, in a lax.scan), against 1.4 ns for `sincos`.
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 # pi/2 = _P1 + _P2 + _P3 to 1.2e-36 (Cody-Waite; _P1 and _P2 have 31 significant bits, so k _P1 and k _P2 are exact).
@@ -46,3 +47,32 @@ def sincos(x):
     sin = jnp.where(odd, c, s) * jnp.where(q >= 2.0, -1.0, 1.0)
     cos = jnp.where(odd, s, c) * jnp.where((q == 1.0) | (q == 2.0), -1.0, 1.0)
     return sin, cos
+
+
+# ln 2 in two parts (fdlibm): e _LN2_HI is exact for the exponents of float64.
+_LN2_HI, _LN2_LO = 6.93147180369123816490e-01, 1.90821492927058770002e-10
+
+
+@jax.custom_jvp
+def log_positive(x):
+    """ln x for x > 0 (finite, normal), elementwise: 1.7 ns against jnp.log's 3.9 ns per element on
+    this machine (XLA's float64 log is a scalar call on CPU). x = m 2^e with m in [1/sqrt 2, sqrt 2),
+    ln m = 2 atanh(s), s = (m - 1)/(m + 1), |s| <= 0.172, by its series to s^21 (truncation
+    < 1e-18). Error <= 2.3e-16 absolute or 4e-16 relative against numpy (tests/test_fastmath.py).
+    For x <= 0 the result is meaningless: callers select those lanes away (friction._safe_abs_pow)."""
+    m, e = jnp.frexp(x)  # x = m 2^e, m in [0.5, 1)
+    low = m < 0.7071067811865476
+    m = jnp.where(low, 2.0 * m, m)
+    e = jnp.where(low, e - 1, e).astype(m.dtype)
+    t = (m - 1.0) / (m + 1.0)
+    t2 = t * t
+    acc = 1.0 / 21.0
+    for k in range(19, 0, -2):
+        acc = 1.0 / k + t2 * acc
+    return e * _LN2_HI + (2.0 * t * acc + e * _LN2_LO)
+
+
+@log_positive.defjvp
+def _log_positive_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    return log_positive(x), dx / x

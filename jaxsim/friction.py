@@ -18,18 +18,21 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .fastmath import log_positive
+
 
 def _safe_abs_pow(x, exponent):
     """|x|**exponent with finite gradients at x = 0 (for any exponent > 0).
 
-    As exp(exponent log|x|): XLA on CPU vectorises exp and log but evaluates pow as a
-    scalar libm call per element (derot bench: pow was ~15 % of a tick), and a lax.cond
+    As exp(exponent log|x|) with the vectorised `fastmath.log_positive`: XLA on CPU evaluates
+    pow and the float64 log as scalar libm calls per element (derot bench: pow was ~15 % of a
+    tick; log 3.9 ns against 1.7 and exp's 1.2 per element), and a lax.cond
     on exponent == 1 inside the time loop costs more than it saves (XLA runs each cond as
     a separate, unfused computation: ~7 us per call for 256 scenarios, measured with
     jax.profiler). Relative rounding ~1e-16 against pow."""
     ax = jnp.abs(x)
     positive = ax > 0
-    return jnp.where(positive, jnp.exp(exponent * jnp.log(jnp.where(positive, ax, 1.0))), 0.0)
+    return jnp.where(positive, jnp.exp(exponent * log_positive(jnp.where(positive, ax, 1.0))), 0.0)
 
 
 def stribeck_level(levels: dict, v):

@@ -1,11 +1,11 @@
-"""jaxsim.fastmath.sincos against numpy's sin/cos (the C library's, correctly rounded to ~0.5 ulp)."""
+"""jaxsim.fastmath (sincos, log_positive) against numpy's sin, cos and log (the C library's, within ~0.5 ulp)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsim.fastmath import sincos
+from jaxsim.fastmath import log_positive, sincos
 
 
 @pytest.mark.parametrize("span", [1.0, 10.0, 1e3, 6e6])
@@ -37,3 +37,15 @@ def test_sincos_float32_and_gradient():
     dc = jax.vmap(jax.grad(lambda u: sincos(u)[1]))(jnp.asarray(x))
     assert np.max(np.abs(np.asarray(ds) - np.cos(x))) < 1e-14
     assert np.max(np.abs(np.asarray(dc) + np.sin(x))) < 1e-14
+
+
+def test_log_positive_matches_numpy():
+    rng = np.random.default_rng(2)
+    x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 200_000)), rng.uniform(0.5, 2.0, 200_000),
+                        [1.0, 2.0, 0.5, np.sqrt(0.5), np.nextafter(1.0, 0.0), np.nextafter(1.0, 2.0), 1e-300, 1e300]])
+    got, want = np.asarray(jax.jit(log_positive)(jnp.asarray(x))), np.log(x)
+    assert np.all(np.abs(got - want) <= np.maximum(2.3e-16, 4e-16 * np.abs(want)))
+    assert got[np.flatnonzero(x == 1.0)[0]] == 0.0
+    # Exact derivative 1/x (custom JVP), forward and reverse.
+    xs = jnp.asarray(rng.uniform(0.01, 100.0, 100))
+    np.testing.assert_allclose(jax.vmap(jax.grad(log_positive))(xs), 1.0 / np.asarray(xs), rtol=1e-15)

@@ -91,7 +91,7 @@ def _tick_noise(model, key, k, dtype):
 
     One hash per tick, where jax.random.normal(fold_in(key, k), (2,), float64) takes three (the
     fold_in, then 64 bits per float64) and a float64 erf_inv (derot bench: ~60 ns of a ~560 ns
-    micado tick, against ~10). float32 normals are ample for sensor noise: 24-bit uniforms give
+    micado tick, against ~10). float32 normals are ample for sensor noise: 23-bit uniforms give
     normals to 5.3 sigma, each with 1e-7 relative rounding, scaled by noise of nrad."""
     if not model.noise:
         return jnp.zeros(2, dtype)
@@ -99,10 +99,16 @@ def _tick_noise(model, key, k, dtype):
     if data.shape[-1] != 2:  # not a threefry key: the generic (slower) draw
         return jax.random.normal(jax.random.fold_in(key, k), (2,), jnp.float32).astype(dtype)
     k = jnp.asarray(k).astype(jnp.uint32)
-    bits = threefry_2x32(data, jnp.stack([k, jnp.full_like(k, _NOISE_WORD)]))
-    # The top 24 bits, centred in their bins: u uniform in (-1, 1), symmetric, never +-1.
-    u = ((bits >> 8).astype(jnp.float32) + 0.5) * jnp.float32(2.0**-23) - 1.0
-    return (jnp.sqrt(jnp.float32(2.0)) * jax.scipy.special.erfinv(u)).astype(dtype)
+    return normals_from_bits(threefry_2x32(data, jnp.stack([k, jnp.full_like(k, _NOISE_WORD)]))).astype(dtype)
+
+
+def normals_from_bits(bits):
+    """Standard normals (float32) from uniform 32-bit words: the top 23 bits m, centred in their
+    bins, u = (m + 1/2) 2^-22 - 1 in (-1, 1), symmetric and never +-1 (every step exact in
+    float32: m + 1/2 < 2^23 needs 24 bits), then sqrt(2) erfinv(u): |z| <= 5.3."""
+    m = (bits >> 9).astype(jnp.float32)
+    u = (m + 0.5) * jnp.float32(2.0**-22) - 1.0
+    return jnp.sqrt(jnp.float32(2.0)) * jax.scipy.special.erfinv(u)
 
 
 class Carry(NamedTuple):

@@ -9,6 +9,8 @@ function of one scenario:
     encoder_error(p, ctx)           -> rad      band-encoder reading error
     initial_offset(p, params, mech) -> (n,)     initial body angles (e.g. which flank a gap starts on)
 
+`friction_levels` runs at every plant substep, or, for an effect with `levels_per_tick =
+True` (its levels depend on angles and time only, and multiply), once per controller period.
 `ctx` is an `EffectContext` (angles absolute, velocities, time). Effects that need
 a part of the drive train (backlash needs the pinion/gear mesh) say so in
 `requires`, and configurations without it are refused when the effect is added.

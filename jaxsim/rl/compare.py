@@ -99,7 +99,7 @@ def write_outputs(result: dict, out: str | Path) -> list[Path]:
     for i, s in enumerate(ids):
         row = [str(int(s))]
         for m in metrics.values():
-            row += [f"{m.rms[i]:.6g}", f"{m.ptv[i]:.6g}", str(int(m.passed[i]))]
+            row += [f"{m.rms[i]:.9g}", f"{m.ptv[i]:.9g}", str(int(m.passed[i]))]  # arcsec, 9 digits: comparable
         rows.append(row)
     files[1].write_text("\n".join(",".join(r) for r in rows) + "\n")
     _plot_cdf(metrics, files[2])

@@ -216,7 +216,9 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
     """Advance the closed loop by `n_ticks` periods from `carry` (tick index `first_tick`).
 
     Returns (carry, Trace of the ticks or None). Chunked runs (progress bars,
-    campaigns) call this repeatedly; the result equals one long call."""
+    campaigns) call this repeatedly; the result equals one long call, bit for bit when every
+    call's length is a multiple of NOISE_CHUNK (campaign segments are), else to rounding (a
+    smooth profile's interpolation anchors sit at other ticks)."""
     dtype = jnp.result_type(params["load"]["inertia"])
     integ = make_integrator(model, params)
     profile_p = prepare(profile, profile_p)  # track constants once, not per substep

@@ -90,18 +90,7 @@ from jaxsim import ARCSEC
 from jaxsim.rl import core
 from jaxsim.rl.scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
 
-
-def _episode_steps() -> int:
-    """Decisions per default episode: the exposure over ticks_per_step controller periods of the
-    default campaign's configuration (micado: 10 s / (5 x 1 ms) = 2000)."""
-    from jaxsim.campaign import load_spec
-    from jaxsim.config import load_config
-
-    rate = load_config(load_spec().config).value("controller", "rate")  # Hz
-    return round(core.EXPOSURE * rate / core.TICKS_PER_STEP)
-
-
-EPISODE_STEPS = _episode_steps()
+EPISODE_STEPS = core.default_episode_steps()  # 2000 on micado (jaxsim.rl.core)
 
 
 def build_env_parts(campaign, scenario_seed, n_scenarios, ticks_per_step, pre_roll, exposure, error_scale_arcsec,

@@ -55,7 +55,7 @@ def matvec(A, x):
     and sums: elementwise operations that XLA fuses with their neighbours. A dot is a separate
     kernel per product, and jnp.sum over the minor axis of length n a reduction kernel that
     cannot fuse into its consumers (micado campaign tick, jax.profiler: ~18 reductions per
-    tick; unrolled, the tick is ~5 % faster)."""
+    tick; unrolled: 325 -> 295 ns per scenario-step on one core, A/B in one process)."""
     n = x.shape[-1]
     return jnp.stack([_sum([A[..., i, j] * x[..., j] for j in range(n)]) for i in range(n)], axis=-1)
 

@@ -126,16 +126,20 @@ def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, 
     )
 
 
+def _through_effects(model, params: dict, ctx: EffectContext, levels: dict, names) -> dict:
+    for name in names:
+        levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
+    return levels
+
+
 def friction_levels(model, params: dict, ctx: EffectContext, tick_levels: dict | None = None) -> dict:
     """Friction levels at a substep: the configuration's through every effect's hook, or, given
     `tick_levels` (`tick_friction_levels` at the controller period's start), those through the
     hooks of the effects evaluated at every substep only."""
-    levels = params["friction"] if tick_levels is None else tick_levels
-    for name in model.effects:
-        effect = REGISTRY[name]
-        if tick_levels is None or not effect.levels_per_tick:
-            levels = effect.friction_levels(params["effects"][name], ctx, levels)
-    return levels
+    if tick_levels is None:
+        return _through_effects(model, params, ctx, params["friction"], model.effects)
+    names = [name for name in model.effects if not REGISTRY[name].levels_per_tick]
+    return _through_effects(model, params, ctx, tick_levels, names)
 
 
 def tick_friction_levels(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t):
@@ -145,10 +149,7 @@ def tick_friction_levels(model, params: dict, integ: Integrator, state: PlantSta
     if not names:
         return None
     ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
-    levels = params["friction"]
-    for name in names:
-        levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
-    return levels
+    return _through_effects(model, params, ctx, params["friction"], names)
 
 
 def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau_command,
@@ -165,8 +166,8 @@ def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau
 def substep(model, params: dict, integ: Integrator, state: PlantState, tau_command, t, ref0: Reference,
             ref1: Reference, tick_levels: dict | None = None, previous: BristleStep | None = None):
     """`plant_substep`, also returning the corrector's `BristleStep`; given the previous substep's
-    (`previous`), its frozen relaxation rate serves this substep's predictor instead of a new
-    evaluation at v_n (closed_loop_tick: within a controller period)."""
+    (`previous`), this substep's predictor holds its Stribeck level g instead of evaluating it
+    again at v_n (`BristleStep.at_velocity`; closed_loop_tick: within a controller period)."""
     mech, h = integ.mech, integ.h
     # Torque loop: first-order lag, exact for a held command; mean torque over h.
     tau_mean = tau_command + (state.tau - tau_command) * integ.lag_phi
@@ -187,6 +188,7 @@ def substep(model, params: dict, integ: Integrator, state: PlantState, tau_comma
             - integ.Mr * (ref1.omega - ref0.omega))
 
     def solve(bristle):
+        # Trapezoidal step with the friction's velocity term implicit: (A0 + beta b b^T) dp' = rhs.
         beta = 0.5 * h * bristle.Deff
         rhs = base - h * mech.b * (bristle.T0 + bristle.Deff * omega_mean) - beta * mech.b * b_dp
         y = matvec(integ.A0inv, rhs)
@@ -196,9 +198,9 @@ def substep(model, params: dict, integ: Integrator, state: PlantState, tau_comma
     # Predictor: bristle relaxation rate and micro-damping at v_n; corrector: at the
     # predicted mean velocity v*. Both solves are implicit (stable for any rate); the
     # corrector makes the step second order (docs/integration-accuracy.md).
-    # Within a period, the predictor holds the Stribeck level and micro-damping of the previous
-    # substep's corrector (at its mean velocity, h/2 before v_n) and re-evaluates only the
-    # relaxation rate at v_n (BristleStep.at_velocity): one transcendental instead of five.
+    # Within a period, the predictor holds the Stribeck level g of the previous substep's corrector
+    # (at its mean velocity, h/2 before v_n) and re-evaluates the relaxation rate and the
+    # micro-damping at v_n (BristleStep.at_velocity): two transcendentals instead of five.
     predictor = (BristleStep(levels, state.z, ctx.v, h) if previous is None
                  else previous.at_velocity(state.z, ctx.v, levels))
     _, v_pred = solve(predictor)

@@ -85,9 +85,10 @@ NOISE_CHUNK = 16  # ticks whose sensor noise (and, for smooth profiles, referenc
 _NOISE_WORD = 0x6E6F6973  # second counter word of the noise hash ("nois"); the first is the tick index
 
 
-def _tick_noise(model, key, k, dtype):
-    """Two standard normals for tick k: one threefry block (counter = (k, _NOISE_WORD)) under the
-    scenario's key, its two 32-bit words turned into float32 normals by the inverse error function.
+def tick_noise(model, key, k, dtype):
+    """The two standard normals of tick k (encoder, torque sensor; zeros without `model.noise`), the
+    numbers `run_ticks` draws: one threefry block (counter = (k, _NOISE_WORD)) under the scenario's
+    key, its two 32-bit words turned into float32 normals by the inverse error function.
 
     One hash per tick, where jax.random.normal(fold_in(key, k), (2,), float64) takes three (the
     fold_in, then 64 bits per float64) and a float64 erf_inv (derot bench: ~60 ns of a ~560 ns
@@ -205,11 +206,6 @@ def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, 
     return Carry(s, cstate_next, r0, acc_next, ref_after), out
 
 
-def tick_noise(model, key, k, dtype):
-    """The two standard normals of tick `k` (zeros without noise): the same numbers `run_ticks` draws."""
-    return _tick_noise(model, key, k, dtype)
-
-
 @partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
 def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Carry, first_tick, n_ticks: int,
               record: bool = True):
@@ -245,7 +241,7 @@ def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Ca
     #   atan2/arcsin and their derivatives were ~65 ns of a ~560 ns micado tick.
     def chunk(carry, ks):
         n = ks.shape[0]
-        noise = jax.vmap(lambda k: _tick_noise(model, key, k, dtype))(ks)
+        noise = jax.vmap(lambda k: tick_noise(model, key, k, dtype))(ks)
         refs = None
         if smooth:
             anchor = evaluate(theta_fn, profile_p, (ks[-1] + 2).astype(dtype) * T)

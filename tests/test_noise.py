@@ -1,4 +1,4 @@
-"""The sensor noise of the time loop (jaxsim.simulate._tick_noise, normals_from_bits).
+"""The sensor noise of the time loop (jaxsim.simulate.tick_noise, normals_from_bits).
 
 Oracles: the extreme 32-bit words (where a careless float32 conversion rounds u to +-1 and
 erfinv to inf; that happened once per ~1e7 draws, a campaign scenario in 250 went non-finite),
@@ -11,7 +11,7 @@ from scipy import stats
 
 from jaxsim.config import load_config
 from jaxsim.model import make_model
-from jaxsim.simulate import _tick_noise, normals_from_bits
+from jaxsim.simulate import normals_from_bits, tick_noise
 
 
 def test_every_word_gives_a_finite_normal_and_the_extremes_are_symmetric():
@@ -27,11 +27,11 @@ def test_every_word_gives_a_finite_normal_and_the_extremes_are_symmetric():
     np.testing.assert_array_equal(z, -z[::-1])
 
 
-def test_tick_noise_is_standard_normal_and_deterministic():
+def testtick_noise_is_standard_normal_and_deterministic():
     model, _ = make_model(load_config("test_stand"))
     keys = jax.random.split(jax.random.PRNGKey(3), 64)
     ticks = jnp.arange(2000)
-    draw = jax.jit(jax.vmap(jax.vmap(lambda key, k: _tick_noise(model, key, k, jnp.float64), (None, 0)), (0, None)))
+    draw = jax.jit(jax.vmap(jax.vmap(lambda key, k: tick_noise(model, key, k, jnp.float64), (None, 0)), (0, None)))
     z = np.asarray(draw(keys, ticks))  # (64 keys, 2000 ticks, 2)
     assert z.dtype == np.float64 and np.all(np.isfinite(z))
     np.testing.assert_array_equal(z, np.asarray(draw(keys, ticks)))

@@ -16,7 +16,7 @@ from jaxsim import numpy_reference as nr
 from jaxsim.config import load_config
 from jaxsim.model import make_model
 from jaxsim.profiles import profile_params
-from jaxsim.simulate import _tick_noise, initial_carry, run_ticks
+from jaxsim.simulate import initial_carry, run_ticks, tick_noise
 
 N_TICKS = 300
 RTOL = 1e-9
@@ -34,7 +34,7 @@ CASES = {
 def _noise(model, keys, n_ticks):
     """The standard normals jaxsim draws per tick, as (n_ticks, B, 2)."""
     ks = jnp.arange(n_ticks)
-    per = jax.vmap(lambda key: jax.vmap(lambda k: _tick_noise(model, key, k, jnp.float64))(ks))(keys)
+    per = jax.vmap(lambda key: jax.vmap(lambda k: tick_noise(model, key, k, jnp.float64))(ks))(keys)
     return np.asarray(per).transpose(1, 0, 2)
 
 

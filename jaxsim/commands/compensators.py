@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 
 from . import nonnegative_int, positive_int, restart_with_host_devices
@@ -61,9 +62,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write results.json, scenarios.csv, cdf.png, paired_differences.png here")
     parser.add_argument("--json", action="store_true", help="print the JSON result alone on stdout")
-    parser.add_argument("--devices", type=positive_int, default=2,
-                        help="host (CPU) devices the scenarios are sharded over (default 2: both cores here); the "
-                             "command restarts itself once with XLA_FLAGS set, as derot campaign does")
+    parser.add_argument("--devices", type=positive_int, default=os.cpu_count() or 1,
+                        help="host (CPU) devices the scenarios are sharded over (default: the CPU count, as derot "
+                             "campaign); the command restarts itself once with XLA_FLAGS set")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 

@@ -116,6 +116,17 @@ class Constants(NamedTuple):
     profile: dict
 
 
+def default_episode_steps(ticks_per_step: int = TICKS_PER_STEP, exposure: float = EXPOSURE) -> int:
+    """Decisions per default episode: `exposure` over `ticks_per_step` controller periods of the
+    default campaign's configuration (micado, 1 kHz: 10 s / (5 x 1 ms) = 2000). Read from the
+    configuration file, not a built model (the gymnasium registration calls it at import)."""
+    from ..campaign import load_spec
+    from ..config import load_config
+
+    rate = load_config(load_spec().config).value("controller", "rate")  # Hz
+    return round(exposure * rate / ticks_per_step)
+
+
 def make_env_spec(model, ticks_per_step: int = TICKS_PER_STEP, pre_roll: float = PRE_ROLL,
                   exposure: float = EXPOSURE) -> EnvSpec:
     """Static spec; pre_roll and exposure in s (whole numbers of env steps / controller periods)."""

@@ -32,7 +32,7 @@ def test_sincos_float32_and_gradient():
     s, c = sincos(jnp.asarray(x, jnp.float32))
     assert s.dtype == jnp.float32 and np.max(np.abs(np.asarray(s) - np.sin(x))) < 1e-6
     assert np.max(np.abs(np.asarray(c) - np.cos(x))) < 1e-6
-    # d sin/dx = cos, d cos/dx = -sin (forward and reverse mode through the polynomial).
+    # d sin/dx = cos, d cos/dx = -sin (reverse mode through the polynomial and the reduction).
     ds = jax.vmap(jax.grad(lambda u: sincos(u)[0]))(jnp.asarray(x))
     dc = jax.vmap(jax.grad(lambda u: sincos(u)[1]))(jnp.asarray(x))
     assert np.max(np.abs(np.asarray(ds) - np.cos(x))) < 1e-14
@@ -46,6 +46,6 @@ def test_log_positive_matches_numpy():
     got, want = np.asarray(jax.jit(log_positive)(jnp.asarray(x))), np.log(x)
     assert np.all(np.abs(got - want) <= np.maximum(2.3e-16, 4e-16 * np.abs(want)))
     assert got[np.flatnonzero(x == 1.0)[0]] == 0.0
-    # Exact derivative 1/x (custom JVP), forward and reverse.
+    # Exact derivative 1/x (the custom JVP, here through reverse mode).
     xs = jnp.asarray(rng.uniform(0.01, 100.0, 100))
     np.testing.assert_allclose(jax.vmap(jax.grad(log_positive))(xs), 1.0 / np.asarray(xs), rtol=1e-15)

@@ -8,9 +8,9 @@ profile and the sky sweep's friction effects, i.e. 5 ms of plant time. Both ways
 process, on the same scenarios, with random actions; compilation and the first steps are excluded
 (warm-up), the rate is the best of --repeat timed runs of --steps vector steps. The batched env is
 `envs.DerotatorVectorEnv` (the lanes sharded over the host devices when there are several: this
-script asks XLA for 2 host devices and the CPU code-generation flags of `derot bench` unless
-XLA_FLAGS is set); DummyVecEnv steps N `envs.DerotatorEnv` one after the other (each a jitted call
-of one lane). The load average is printed: the machine may be shared.
+script asks XLA for 2 host devices and the CPU code-generation flags of `derot bench` through
+jaxsim.runtime.apply; flags already in XLA_FLAGS win); DummyVecEnv steps N `envs.DerotatorEnv`
+one after the other (each a jitted call of one lane). The load average is printed: the machine may be shared.
 """
 
 from __future__ import annotations
@@ -20,10 +20,6 @@ import json
 import os
 import sys
 import time
-
-if "XLA_FLAGS" not in os.environ:  # before JAX starts (importing envs starts it)
-    os.environ["XLA_FLAGS"] = ("--xla_force_host_platform_device_count=2 --xla_cpu_prefer_vector_width=512 "
-                               "--xla_cpu_experimental_ynn_fusion_type=")
 
 
 def _rate(step, actions, steps: int, repeat: int, n: int) -> float:
@@ -72,6 +68,9 @@ def main(argv=None) -> int:
     p.add_argument("--dummy-max", type=int, default=1024, help="largest N also run as DummyVecEnv (default 1024)")
     p.add_argument("--json", action="store_true", help="print JSON only")
     args = p.parse_args(argv)
+    from jaxsim import runtime
+
+    runtime.apply(2)  # before JAX starts: 2 host devices, derot's CPU code generation, float64
     import jax
 
     ns = [int(x) for x in args.n.split(",")]

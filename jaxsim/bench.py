@@ -7,8 +7,8 @@ test stand: sensors, controller and `substeps` plant substeps). `run_bench` time
                         scenarios, jitted; with `workers` > 1 the batch split over that many
                         worker processes, one pinned to each core (`jaxsim.bench_workers`,
                         where each share has >= MIN_PER_DEVICE scenarios), else in this process,
-                        sharded over its host devices (`configure_host_devices`, before JAX
-                        starts its backend);
+                        sharded over its host devices (XLA_FLAGS from jaxsim.runtime, set
+                        before JAX starts its backend: `derot bench --devices`);
 - ``numpy-vectorised``: `jaxsim.numpy_reference.run_vectorised` (batch axis first);
 - ``numpy-loop``:       `jaxsim.numpy_reference.run_loop`, one scenario after the other
                         in Python floats (float64 only),
@@ -37,113 +37,15 @@ import time
 import numpy as np
 
 from . import ARCSEC
+from .bench_jax import MIN_PER_DEVICE, PROFILE, JaxRunner, bench_model, scenario_profiles
 
 BATCHES = (1, 100, 1000, 10_000)
 DTYPES = ("float64", "float32")
 IMPLS = ("jax", "numpy-vectorised", "numpy-loop")
-PROFILE = "sine-velocity"
 TARGET_RATE = 3e7  # scenario-steps/s at batch 10 000, float64 (the issue)
 TARGET_SPEEDUP = 10.0  # JAX over the vectorised numpy step, same run
-MIN_PER_DEVICE = 256  # smaller batches run on one device (sharding costs more than it gives)
-# Host devices for the sharded batch; 512-bit vectors (AVX-512: exp/log ~1.5x faster); no YNNPACK for
-# the small (B, 3) x (3, 3) dots of the substep (its per-call cost: float32 dots ~4x slower than Eigen's).
-XLA_HOST_FLAGS = ("--xla_force_host_platform_device_count={n}", "--xla_cpu_prefer_vector_width=512",
-                  "--xla_cpu_experimental_ynn_fusion_type=")
+# XLA_FLAGS (host devices, CPU code generation): jaxsim.runtime.xla_flags.
 
-
-def host_device_flags(n: int = 2) -> str:
-    """XLA_FLAGS with the benchmark's host flags added (flags already set win)."""
-    current = os.environ.get("XLA_FLAGS", "")
-    missing = [f.format(n=n) for f in XLA_HOST_FLAGS if f.split("=")[0] not in current]
-    return " ".join([current, *missing]).strip()
-
-
-def configure_host_devices(n: int = 2) -> tuple[bool, str]:
-    """Ask XLA for `n` host (CPU) devices (and XLA_HOST_FLAGS' codegen), if JAX has not started yet.
-
-    XLA reads XLA_FLAGS once, when the backend starts; later changes are ignored. So
-    this must run before the first JAX computation of the process. (Importing
-    jaxsim.profiles starts it: jaxsim.trajectory has module-level jnp constants, so
-    the `derot bench` command re-executes itself with XLA_FLAGS set when needed.)
-    Flags the user already set in XLA_FLAGS win. Returns (applied, message)."""
-    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
-
-    current = os.environ.get("XLA_FLAGS", "")
-    if n <= 1:
-        return True, f"one device asked for: XLA_FLAGS left as it is ({current or 'unset'})"
-    wanted = host_device_flags(n)
-    if wanted == current:
-        return True, f"XLA_FLAGS={current}"
-    if xla_bridge.backends_are_initialized():
-        return False, (f"JAX already started its backend, XLA_FLAGS cannot change now; for {n} host devices "
-                       f"start Python with XLA_FLAGS='{wanted}'")
-    os.environ["XLA_FLAGS"] = wanted
-    return True, f"set XLA_FLAGS={wanted}"
-
-
-def bench_model(noise: bool = True):
-    """The benchmarked model: the test stand as shipped (noise on), no effects."""
-    from .config import load_config
-    from .model import make_model
-
-    return make_model(load_config("test_stand"), noise=noise)
-
-
-def scenario_profiles(batch: int) -> dict:
-    """Profile parameters (numpy, float64) of `batch` scenarios: peak velocity 20..100 % of the default."""
-    from .profiles import profile_params
-
-    base = {k: float(v) for k, v in profile_params(PROFILE).items()}
-    out = {k: np.full(batch, v) for k, v in base.items()}
-    out["velocity"] = base["velocity"] * np.linspace(0.2, 1.0, batch) if batch > 1 else np.full(1, base["velocity"])
-    return out
-
-
-# ------------------------------------------------------------------------------------------------ JAX
-
-class JaxRunner:
-    """`simulate(record=False)` for a batch, vmapped, jitted and sharded over the host devices."""
-
-    def __init__(self, model, params, batch: int, n_ticks: int, dtype: str, seed: int = 0,
-                 part: tuple[int, int] | None = None):
-        import jax
-        import jax.numpy as jnp
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-        from .model import cast_params
-        from .simulate import simulate
-
-        self.batch, self.n_ticks, self.dtype = batch, n_ticks, dtype
-        jdt = jnp.dtype(dtype)
-        self.params = cast_params(params, jdt)
-        # `part` = (start, stop): only these scenarios of the batch (a worker's share, bench_workers),
-        # with the profiles and keys they have in the whole batch.
-        lo, hi = part if part is not None else (0, batch)
-        pp = {k: jnp.asarray(v[lo:hi], jdt) for k, v in scenario_profiles(batch).items()}
-        keys = jax.random.split(jax.random.PRNGKey(seed), batch)[lo:hi]
-        batch = self.batch = hi - lo
-        devices = jax.devices()
-        n_dev = len(devices) if batch % len(devices) == 0 and batch // len(devices) >= MIN_PER_DEVICE else 1
-        self.devices = n_dev
-        if n_dev > 1:
-            sharding = NamedSharding(Mesh(np.array(devices[:n_dev]), ("batch",)), PartitionSpec("batch"))
-            pp = jax.device_put(pp, sharding)
-            keys = jax.device_put(keys, sharding)
-        self.args = (self.params, pp, keys)
-
-        def run(params, pp, keys):
-            return jax.vmap(lambda p, k: simulate(model, params, PROFILE, p, k, n_ticks, record=False))(pp, keys)
-
-        t0 = time.perf_counter()
-        self.compiled = jax.jit(run).lower(*self.args).compile()
-        self.compile_s = time.perf_counter() - t0
-
-    def __call__(self):
-        import jax
-
-        out = self.compiled(*self.args)
-        jax.block_until_ready(out)
-        return out
 
 
 class Timed:

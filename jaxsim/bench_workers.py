@@ -12,7 +12,7 @@ devices of one process 189 ns per device; two pinned processes side by side 156 
 Each worker is started with `spawn` (JAX in a forked child can deadlock) while the starting
 thread's CPU affinity is set to the worker's core, so the worker and every thread it ever
 creates stay on that core, and XLA, seeing one core, makes its pool one thread. The worker
-builds a `jaxsim.bench.JaxRunner` for its slice of the batch (the same scenarios and keys as
+builds a `jaxsim.bench_jax.JaxRunner` for its slice of the batch (the same scenarios and keys as
 one process running the whole batch), compiles, runs once, then runs on command. The parent
 times a run from its command to the last worker's reply.
 """
@@ -23,8 +23,6 @@ import multiprocessing as mp
 import os
 import time
 import traceback
-
-_DEVICE_COUNT_FLAG = "--xla_force_host_platform_device_count"
 
 
 def available_cores() -> list[int]:
@@ -43,13 +41,10 @@ def default_workers() -> int:
 
 def worker_flags() -> str:
     """A worker's XLA_FLAGS: this process's, without a host device count (one device per worker),
-    with derot bench's code generation flags added where not set (flags already set win)."""
-    from .bench import XLA_HOST_FLAGS
+    with derot's CPU code generation flags added where not set (flags already set win; jaxsim.runtime)."""
+    from .runtime import without_device_count, xla_flags
 
-    kept = [f for f in os.environ.get("XLA_FLAGS", "").split() if not f.startswith(_DEVICE_COUNT_FLAG)]
-    names = {f.split("=")[0] for f in kept}
-    return " ".join(kept + [f for f in XLA_HOST_FLAGS if not f.startswith(_DEVICE_COUNT_FLAG)
-                            and f.split("=")[0] not in names])
+    return xla_flags(1, without_device_count(os.environ.get("XLA_FLAGS", "")))
 
 
 def _worker(conn, spec: dict) -> None:
@@ -60,8 +55,10 @@ def _worker(conn, spec: dict) -> None:
         import jax
         import numpy as np
 
-        from .bench import JaxRunner, bench_model
+        from .bench_jax import JaxRunner, bench_model
+        from .runtime import enable_x64
 
+        enable_x64()  # float64 available, as in the parent (derot's policy, jaxsim.runtime)
         model, params = bench_model(noise=spec["noise"])
         runner = JaxRunner(model, params, spec["batch"], spec["ticks"], spec["dtype"], part=spec["part"])
         t0 = time.perf_counter()

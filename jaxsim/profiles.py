@@ -11,6 +11,9 @@ returns (theta, omega, alpha) with forward-mode derivatives, so any new profile
 - chirp:          theta(t) = amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration)))
 - field:          the Nasmyth-A field rotation of a target (jaxsim.trajectory):
                   theta(t) = F_N(dec, ha + OMEGA_EARTH t) - F_N(dec, ha)
+
+float64 as the rest of jaxsim: once `jaxsim.enable_x64()` (or `make_model`) has run; see
+jaxsim/runtime.py.
 """
 
 from __future__ import annotations

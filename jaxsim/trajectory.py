@@ -22,16 +22,23 @@ elementwise over (dec, h) grids); `max_field_rotation_rate` searches the sky out
 zenith-distance limit, `max_field_rotation_rate_closed_form` is its exact closed form
 omega cos(lat) sqrt(1 + 1/sin^2 zd) (derived from the seed's eqs. 9 and 16);
 `hour_angle_declination` inverts the alt/az transform (ERFA ae2hd).
+
+These functions compute in the dtype JAX gives: float64 once `jaxsim.enable_x64()` (or
+`jaxsim.model.make_model`) has run in the process, float32 before; importing this module
+switches nothing on.
 """
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
-# ELT, Cerro Armazones (physics.md §1).
-ELT_LATITUDE = jnp.deg2rad(-24.5892)  # rad
-ELT_LONGITUDE = jnp.deg2rad(-70.1917)  # rad (east positive); not needed for hour-angle tracks
+# ELT, Cerro Armazones (physics.md §1). Python floats, not jnp arrays: importing the module
+# computes nothing on a device; weakly typed, as jnp.deg2rad of a Python float is.
+ELT_LATITUDE = math.radians(-24.5892)  # rad
+ELT_LONGITUDE = math.radians(-70.1917)  # rad (east positive); not needed for hour-angle tracks
 ELT_HEIGHT = 3046.0  # m
 OMEGA_EARTH = 7.292115e-5  # rad/s, sidereal rate (IERS)
 

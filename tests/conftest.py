@@ -5,6 +5,8 @@
   never into the repository.
 - `open_loop`: the plant alone, `plant_substep` in a `lax.scan` with the motor
   torque command held and a polynomial reference theta0 + omega0 t + alpha t^2 / 2.
+
+The suite runs in float64: `jaxsim.enable_x64()` below, before any test module computes.
 """
 
 from __future__ import annotations
@@ -16,8 +18,13 @@ import jax
 import jax.numpy as jnp
 import pytest
 
+import jaxsim
 from jaxsim.config import load_config, parse_config
 from jaxsim.plant import Reference, make_integrator, plant_substep
+
+# The documented path for library users: float64 on before computing (importing jaxsim does not
+# switch it on; make_model would, but many tests compute without a model).
+jaxsim.enable_x64()
 
 # Friction off entirely: no dry friction (g = 0), no viscous term, no micro-damping.
 NO_FRICTION = {"coulomb": 0.0, "stiction": 0.0, "viscous": 0.0, "bristle_damping": 0.0}

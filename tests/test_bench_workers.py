@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from jaxsim.bench import JaxRunner, bench_model
+from jaxsim.bench_jax import JaxRunner, bench_model
 from jaxsim.bench_workers import WorkerPool, available_cores
 
 

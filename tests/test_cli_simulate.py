@@ -76,7 +76,7 @@ def test_bad_input_is_refused_and_nothing_written(tmp_path, capsys, argv, needle
 
 
 def test_every_subcommand_has_help_for_every_option(capsys):
-    parser = build_parser()
+    parser = build_parser(complete=True)  # every subcommand's options added now, not as each is used
     sub = next(a for a in parser._actions if a.dest == "command")
     assert set(COMMANDS) <= set(sub.choices)
     for name, p in sub.choices.items():

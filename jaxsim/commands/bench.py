@@ -16,18 +16,14 @@ error is printed in arcsec.
 
 Worker processes start with this process's XLA_FLAGS less the host device count, plus
 --xla_cpu_prefer_vector_width=512 --xla_cpu_experimental_ynn_fusion_type= where not set
-(AVX-512 code, and Eigen rather than YNNPACK for the small dots of the substep). The
-points run in this process (small batches, --workers 1, the float32 error) use --devices
-host devices: XLA reads XLA_FLAGS once, when JAX starts its backend, and the
-CLI has started it by the time a command runs (importing the commands does). So
-`derot bench` re-executes itself once with
+(AVX-512 code, and Eigen rather than YNNPACK for the small dots of the substep; see
+jaxsim/runtime.py). The points run in this process (small batches, --workers 1, the float32
+error) use --devices host devices: derot sets
 XLA_FLAGS=--xla_force_host_platform_device_count=2 --xla_cpu_prefer_vector_width=512
---xla_cpu_experimental_ynn_fusion_type= added to the environment (flags already in
-XLA_FLAGS win; the last two: AVX-512 code, and Eigen rather than YNNPACK for the
-small dots of the substep, see jaxsim/bench.py); run from Python after
-JAX has started (e.g. cli.main in a test) it does not re-execute, runs on the
-devices there are and says so. The machine may be shared: the load average is printed with the
-results.
+--xla_cpu_experimental_ynn_fusion_type= before JAX starts (flags already in XLA_FLAGS win;
+--devices 1: XLA_FLAGS left alone). Run from Python after JAX has started (e.g. cli.main in
+a test), XLA_FLAGS cannot change: it runs on the devices there are and says so. The machine
+may be shared: the load average is printed with the results.
 
 Examples:
   derot bench
@@ -38,10 +34,9 @@ Examples:
 from __future__ import annotations
 
 import json
-import os
 import sys
 
-from jaxsim.commands import nonnegative_int, positive_int  # noqa: F401
+from jaxsim.commands import positive_int
 
 NAME = "bench"
 HELP = "scenario-steps/s of the closed-loop simulation: JAX (float64, float32) vs plain numpy"
@@ -59,6 +54,9 @@ def _batches(text: str) -> list[int]:
     return values
 
 
+def host_devices(args) -> int | None:
+    """--devices; 1: XLA_FLAGS left alone (the workers add the code-generation flags themselves)."""
+    return args.devices if args.devices > 1 else None
 
 
 def add_arguments(p):
@@ -106,17 +104,9 @@ def _choices(text: str, allowed, what: str) -> list[str]:
     return values
 
 
-_REEXEC = "DEROT_BENCH_REEXEC"
-
-
-def _started_as_derot_bench() -> bool:
-    """This process is `derot bench ...` (or python -m jaxsim.cli bench): safe to re-execute."""
-    return os.path.basename(sys.argv[0]) in ("derot", "cli.py") and "bench" in sys.argv[1:]
-
-
 def run(args) -> int:
-    # First, before anything starts the JAX backend: 2 host devices for the sharded batch.
-    from jaxsim.bench import DTYPES, IMPLS, configure_host_devices, host_device_flags
+    from jaxsim import runtime
+    from jaxsim.bench import DTYPES, IMPLS
     from jaxsim.cli import UserError
 
     dtypes = _choices(args.dtypes, DTYPES, "dtypes")
@@ -125,13 +115,8 @@ def run(args) -> int:
         raise UserError("--seconds must be > 0")
     if args.error_batch < 0:
         raise UserError("--error-batch must be >= 0")
-    applied, message = configure_host_devices(args.devices)
-    if not applied and _started_as_derot_bench() and not os.environ.get(_REEXEC):
-        # The backend started while the CLI imported its commands: start again with the flags.
-        env = dict(os.environ, XLA_FLAGS=host_device_flags(args.devices), **{_REEXEC: "1"})
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os.execve(sys.executable, [sys.executable, "-m", "jaxsim.cli", *sys.argv[1:]], env)
+    # derot's main applied the flags already; again, for its message (and for a caller that did not)
+    applied, message = runtime.apply(host_devices(args))
     if not applied:
         print(f"derot bench: warning: {message}", file=sys.stderr)
     from jaxsim.bench import format_report, run_bench

@@ -20,9 +20,8 @@ size and the number of devices.
 
 On CPU the chunk's blocks run on --devices host devices (XLA_FLAGS
 --xla_force_host_platform_device_count), with derot bench's CPU code-generation flags
-(--xla_cpu_prefer_vector_width=512 --xla_cpu_experimental_ynn_fusion_type=): XLA reads
-them when JAX starts, so `derot campaign` re-executes itself once with them set (flags
-already in XLA_FLAGS win).
+(--xla_cpu_prefer_vector_width=512 --xla_cpu_experimental_ynn_fusion_type=), set before
+JAX starts (jaxsim.runtime; flags already in XLA_FLAGS win).
 
 Pictures (jaxsim/campaign/plots.py, unless --no-pictures): DIR/heatmap.png (worst rms over
 declination x hour angle), cdf.png (rms and PtV against 2 and 6 arcsec), zenith.png,
@@ -46,14 +45,16 @@ from __future__ import annotations
 import os
 import sys
 
-from jaxsim.commands import nonnegative_int, positive_int, restart_with_host_devices  # noqa: F401
+from jaxsim.commands import nonnegative_int, positive_int
 
 NAME = "campaign"
 HELP = "Monte-Carlo campaign over the sky and the friction: results.nc + summary.json"
 
 
-
-
+def host_devices(args) -> int | None:
+    """--devices in-process; on Dask (--workers, --scheduler) this process only writes the files and
+    the workers get one device each: XLA_FLAGS left alone."""
+    return None if args.workers is not None or args.scheduler is not None else args.devices
 
 
 def add_arguments(p):
@@ -90,18 +91,14 @@ def add_arguments(p):
 
 
 def execute(args):
-    """Run the campaign the parsed arguments describe; returns (CampaignResult, output directory)."""
+    """Run the campaign the parsed arguments describe; returns (CampaignResult, output directory).
+    The caller has applied the process policy for `host_devices(args)` (derot's main, script_main)."""
     from pathlib import Path
-
-    from jaxsim.cli import UserError
-
-    dask = args.workers is not None or args.scheduler is not None
-    if not dask:  # on Dask this process only writes the files; the workers get one device each
-        restart_with_host_devices(NAME, args.devices)
 
     from jaxsim.campaign import CampaignError, load_spec, run_campaign, with_overrides
     from jaxsim.campaign.results import read_manifest
     from jaxsim.campaign.spec import from_dict
+    from jaxsim.cli import UserError
 
     def log(msg):
         if not args.quiet:
@@ -171,15 +168,18 @@ def script_main(campaign_file, argv=None, tables=(), prog=None, description=None
     import argparse
     from pathlib import Path
 
-    from jaxsim.campaign.results import RESULTS, SUMMARY, binned_table, format_summary, format_table
-    from jaxsim.cli import UserError
-    from jaxsim.config import ConfigError
+    from jaxsim import runtime
 
     parser = argparse.ArgumentParser(prog=prog, description=description,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     args = parser.parse_args(argv)
     args.campaign = args.campaign or str(campaign_file)
+    runtime.apply(host_devices(args))  # as derot campaign: before anything below starts JAX
+    from jaxsim.campaign.results import RESULTS, SUMMARY, binned_table, format_summary, format_table
+    from jaxsim.cli import UserError
+    from jaxsim.config import ConfigError
+
     try:
         result, out = execute(args)
     except (UserError, ConfigError) as exc:

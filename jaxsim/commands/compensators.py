@@ -24,10 +24,14 @@ import math
 import os
 import sys
 
-from . import nonnegative_int, positive_int, restart_with_host_devices
+from . import nonnegative_int, positive_int
 
 NAME = "compensators"
 HELP = "classical vs LuGre vs learned friction compensators on held-out scenarios, with paired statistics"
+
+
+def host_devices(args) -> int:
+    return args.devices
 
 
 def _seconds(text: str) -> float:
@@ -64,14 +68,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the JSON result alone on stdout")
     parser.add_argument("--devices", type=positive_int, default=os.cpu_count() or 1,
                         help="host (CPU) devices the scenarios are sharded over (default: the CPU count, as derot "
-                             "campaign); the command restarts itself once with XLA_FLAGS set")
+                             "campaign; XLA_FLAGS set before JAX starts)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def run(args) -> int:
     from ..cli import UserError
-
-    restart_with_host_devices(NAME, args.devices)
     from ..rl.compare import public, run_comparison, shipped_models, write_outputs
 
     models = [str(m) for m in shipped_models()] if args.models is None else args.models

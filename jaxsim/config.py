@@ -343,8 +343,8 @@ def _parse_effects(raw_effects: Any, origin: str, axis: str, sections: dict) -> 
             entries[key] = EffectEntry(value, item["unit"], str(item["source"]))
         out[name] = entries
     if out:
+        from .effects.parameters import EffectError, effect_params
         from .mechanics import Structure
-        from .model import EffectError, effect_params
 
         structure = Structure("transmission" in sections, "support" in sections, "cold_structure" in sections)
         for name, entries in out.items():

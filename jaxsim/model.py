@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config
-from .effects import REGISTRY
+from .effects.parameters import EffectError, effect_params
 from .mechanics import Structure, bearing_referred_inertia
 
 COMPENSATIONS = ("none", "lugre")
@@ -36,40 +36,18 @@ class Model(NamedTuple):
     compensation: str  # none | lugre (model-based friction compensation in the torque loop)
 
 
-class EffectError(ValueError):
-    """An effect that does not exist, or a parameter it does not have."""
-
-
-def effect_params(name: str, overrides: dict | None = None, structure: Structure | None = None) -> dict:
-    """The parameters of effect `name`: its defaults with `overrides` applied and checked."""
-    if name not in REGISTRY:
-        raise EffectError(f"unknown effect '{name}' (registered: {', '.join(sorted(REGISTRY))})")
-    effect = REGISTRY[name]
-    if structure is not None:
-        for need in effect.requires:
-            if need == "transmission" and not structure.has_transmission:
-                raise EffectError(f"effect '{name}' needs a [transmission] section in the configuration")
-    p = effect.default_params()
-    for key, value in (overrides or {}).items():
-        if key not in effect.parameters:
-            raise EffectError(f"effect '{name}' has no parameter '{key}' (it has: {', '.join(effect.parameters)})")
-        arr = jnp.asarray(value, dtype=float)
-        if arr.ndim != p[key].ndim:
-            kind = "a list" if p[key].ndim else "a number"
-            raise EffectError(f"effect '{name}': parameter '{key}' must be {kind}")
-        p[key] = arr
-    message = effect.check(p) if hasattr(effect, "check") else None
-    if message:
-        raise EffectError(f"effect '{name}': {message}")
-    return p
-
-
 def make_model(config: Config, effects: dict[str, dict] | None = None, compensation: str = "none",
                noise: bool = True, substeps: int | None = None) -> tuple[Model, dict]:
     """Static model and parameter pytree from a validated configuration.
 
     `effects` maps effect name -> parameter overrides; it is merged over the
-    configuration's own [effects.*] tables (an effect in both: its parameters updated)."""
+    configuration's own [effects.*] tables (an effect in both: its parameters updated).
+
+    Switches JAX's float64 on for the process first (`jaxsim.enable_x64()`): the model's
+    parameters and everything simulated with them are float64 (importing jaxsim does not)."""
+    from .runtime import enable_x64
+
+    enable_x64()
     if compensation not in COMPENSATIONS:
         raise ValueError(f"compensation must be one of {COMPENSATIONS}, got {compensation!r}")
     structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))

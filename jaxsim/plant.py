@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .effects import REGISTRY, EffectContext
+from .effects import Active, EffectContext
 from .fastmath import stored
 from .friction import BristleStep, _phi
 from .mechanics import Mechanics, build_mechanics, dot, matvec
@@ -105,11 +105,9 @@ def initial_state(model, params: dict) -> PlantState:
     dtype = jnp.result_type(params["load"]["inertia"])
     zero = jnp.zeros((), dtype)
     dq = jnp.zeros(n, dtype)
-    mech = build_mechanics(model.structure, params) if model.effects else None
-    for name in model.effects:
-        offset = REGISTRY[name].initial_offset(params["effects"][name], params, mech)
-        if offset is not None:
-            dq = dq + offset
+    active = Active(model, params)
+    if active:
+        dq = active.initial_offset(params, build_mechanics(model.structure, params), dq)
     return PlantState(dq=dq, dp=jnp.zeros(n, dtype), z=zero, tau=zero)
 
 
@@ -127,30 +125,24 @@ def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, 
     )
 
 
-def _through_effects(model, params: dict, ctx: EffectContext, levels: dict, names) -> dict:
-    for name in names:
-        levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
-    return levels
-
-
 def friction_levels(model, params: dict, ctx: EffectContext, tick_levels: dict | None = None) -> dict:
     """Friction levels at a substep: the configuration's through every effect's hook, or, given
     `tick_levels` (`tick_friction_levels` at the controller period's start), those through the
     hooks of the effects evaluated at every substep only."""
+    active = Active(model, params)
     if tick_levels is None:
-        return _through_effects(model, params, ctx, params["friction"], model.effects)
-    names = [name for name in model.effects if not REGISTRY[name].levels_per_tick]
-    return _through_effects(model, params, ctx, tick_levels, names)
+        return active.friction_levels(ctx, params["friction"])
+    return active.friction_levels(ctx, tick_levels, per_tick=False)
 
 
 def tick_friction_levels(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t):
     """The configuration's friction levels through the effects evaluated once per controller period
     (`Effect.levels_per_tick`), at its start; None when the model has none (nothing to hold)."""
-    names = [name for name in model.effects if REGISTRY[name].levels_per_tick]
-    if not names:
+    active = Active(model, params)
+    if not active.has_per_tick_levels():
         return None
     ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
-    return _through_effects(model, params, ctx, params["friction"], names)
+    return active.friction_levels(ctx, params["friction"], per_tick=True)
 
 
 def plant_substep(model, params: dict, integ: Integrator, state: PlantState, tau_command,
@@ -168,7 +160,7 @@ def substep(model, params: dict, integ: Integrator, state: PlantState, tau_comma
             ref1: Reference, tick_levels: dict | None = None, previous: BristleStep | None = None, one=None):
     """`plant_substep`, also returning the corrector's `BristleStep`; given the previous substep's
     (`previous`), this substep's predictor holds its Stribeck level g instead of evaluating it
-    again at v_n (`BristleStep.at_velocity`; closed_loop_tick: within a controller period).
+    again at v_n (`BristleStep.at_velocity`; ClosedLoop.tick: within a controller period).
     `one`: a 1.0 XLA does not know at compile time (fastmath.runtime_one), with which the values
     used in many places are stored once (fastmath.stored); None: left to XLA."""
     mech, h = integ.mech, integ.h
@@ -177,11 +169,7 @@ def substep(model, params: dict, integ: Integrator, state: PlantState, tau_comma
     tau_next = tau_command + (state.tau - tau_command) * integ.lag_exp
 
     ctx = effect_context(model, integ, state, ref0, t, tau_mean, h)
-    force = mech.B * tau_mean
-    for name in model.effects:
-        f = REGISTRY[name].force(params["effects"][name], ctx, params, mech)
-        if f is not None:
-            force = force + f
+    force = Active(model, params).force(ctx, params, mech, mech.B * tau_mean)
     levels = friction_levels(model, params, ctx, tick_levels)
 
     omega_mean = 0.5 * (ref0.omega + ref1.omega)
@@ -245,11 +233,7 @@ def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Refe
     mech = integ.mech
     sensors = params["sensors"]
     ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
-    reading = dot(mech.b, state.dq)  # band encoder minus theta_ref
-    for name in model.effects:
-        e = REGISTRY[name].encoder_error(params["effects"][name], ctx)
-        if e is not None:
-            reading = reading + e
+    reading = Active(model, params).encoder_error(ctx, dot(mech.b, state.dq))  # band encoder minus theta_ref
     torque = state.tau
     if model.noise:
         reading = reading + sensors["encoder_noise"] * noise[0]

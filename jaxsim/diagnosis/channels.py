@@ -22,10 +22,14 @@ kinematic (rad at the bearing; m) -- needs `theta_motor`, `tau_motor` and a tran
         T_f    = N2 k_HD d + f_GC - J_E2 a                        (torque through the bearing)
         pred   = T_f / k_S + d / N2 - e(theta)
     with the support twist T_f/k_S (quasi-static: the support mode is far above the
-    band), the effects' forces (a force that depends on the twist, as backlash's dead
-    zone, is solved by fixed-point iteration) and the band-encoder error hooks. The
-    zero of the motor encoder against the band encoder is unknown, so a constant per
-    run is removed. Backlash and encoder errors show only here.
+    band), the effects' forces (a force that depends on the twist is solved by fixed-point
+    iteration), an effect's mesh law where it has one (`Effect.replay_mesh`: backlash's
+    dead zone) and the band-encoder error hooks. The zero of the motor encoder against
+    the band encoder is unknown, so a constant per run is removed. Backlash and encoder
+    errors show only here.
+
+Every effect enters through `jaxsim.effects.Active`: an effect defined outside the
+package is replayed by the same code.
 
 Residuals are measured minus predicted, decimated (`jaxsim.diagnosis.signals`).
 """
@@ -39,14 +43,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsim.effects import REGISTRY, EffectContext
+from jaxsim.effects import Active, EffectContext, MeshReplay
 from jaxsim.friction import BristleStep, stribeck_level
 from jaxsim.mechanics import build_mechanics
 
 from .signals import EDGE_S, Prepared, decimate, edge_samples, noise_floor
 
 CHANNELS = ("torque", "kinematic", "tracking")
-KINEMATIC_ITERATIONS = 8  # fixed-point iterations for twist-dependent forces (backlash)
+KINEMATIC_ITERATIONS = 8  # fixed-point iterations for twist-dependent forces
 
 
 def channel_unit(channel: str, axis: str) -> str:
@@ -57,23 +61,19 @@ def channel_unit(channel: str, axis: str) -> str:
 
 
 
-def _sample_terms(model, params, mech, ctx, t_lin, k_mesh, e1, gap):
+def _sample_terms(active: Active, params, mech, has_transmission, ctx, t_lin, k_mesh, e1, mesh_laws):
     """Per sample: friction levels, effect force vector, encoder error, mesh torque carried.
 
-    The backlash dead zone is left out of the forces here (its twist comes from the gap replay,
-    `_gap_replay`); a twist-dependent force of any other effect is solved by fixed-point iteration."""
-    zero_f = jnp.zeros(model.structure.n_dof, dtype=t_lin.dtype)
-    others = tuple(n for n in model.effects if not (gap and n == "backlash"))
+    The forces of the effects in `mesh_laws` are left out here (their twist comes from their own
+    mesh replay, `Effect.replay_mesh`); a twist-dependent force of any other effect is solved by
+    fixed-point iteration."""
+    zero_f = jnp.zeros(mech.M.shape[0], dtype=t_lin.dtype)
+    others = active.without(mesh_laws)
 
     def forces(ctx):
-        f = zero_f
-        for name in others:
-            fe = REGISTRY[name].force(params["effects"][name], ctx, params, mech)
-            if fe is not None:
-                f = f + fe
-        return f
+        return others.force(ctx, params, mech, zero_f)
 
-    if model.structure.has_transmission:
+    if has_transmission:
         twist = t_lin / k_mesh
         f = forces(ctx._replace(mesh_twist=twist))
         for _ in range(KINEMATIC_ITERATIONS if others else 0):
@@ -84,14 +84,8 @@ def _sample_terms(model, params, mech, ctx, t_lin, k_mesh, e1, gap):
     else:
         t_mesh = jnp.zeros_like(t_lin)
         f = forces(ctx)
-    levels = params["friction"]
-    for name in model.effects:
-        levels = REGISTRY[name].friction_levels(params["effects"][name], ctx, levels)
-    e = jnp.zeros_like(t_lin)
-    for name in model.effects:
-        ee = REGISTRY[name].encoder_error(params["effects"][name], ctx)
-        if ee is not None:
-            e = e + ee
+    levels = active.friction_levels(ctx, params["friction"])
+    e = active.encoder_error(ctx, jnp.zeros_like(t_lin))
     return levels, f, e, t_mesh
 
 
@@ -124,35 +118,6 @@ def _support_replay(params, friction, h, start, dtype):
     return th, acc
 
 
-def _gap_replay(t_mesh, d_meas, start, half_gap, k_mesh, e_start):
-    """Mesh twist d through the backlash dead zone along the measured motion.
-
-    In contact the mesh spring carries the measured mesh torque m = N1 tau - J_E1 th_E1'' - d_E1 th_E1'
-    (quasi-static: d = sigma g + m/k on the flank sigma = sign(m) it pushes to). Inside the gap the
-    mesh carries nothing and the twist moves with the measured motion, d = d_meas + e, e held from
-    where the pinion left a flank, until the twist reaches the flank m pushes to (sigma d >= g):
-    contact. The kinematic channel so checks where the flanks are (the width) and the compliance in
-    contact; the free flight itself (the motor side accelerated by the torque alone, m = 0) is
-    checked by the torque channel, which balances the measured torque against the motor side's
-    measured acceleration. A double integration of m across the gap is not used: a bias of 0.3 N m
-    in m (filtered accelerations at a run's start) moves the twist by a half gap in 0.15 s.
-    Where the pinion rests at a run's start is not measured: `e_start` (at the start samples) puts
-    it, moving with the measured motion, in contact at the run's first contact
-    (`Replay.first_contact`)."""
-
-    def step(e, inp):
-        m, dm, st, es = inp
-        e = jnp.where(st > 0, es, e)
-        d_free = dm + e
-        sigma = jnp.where(m >= 0, 1.0, -1.0)
-        contact = sigma * d_free >= half_gap
-        d = jnp.where(contact, sigma * half_gap + m / k_mesh, jnp.clip(d_free, -half_gap, half_gap))
-        return d - dm, d
-
-    _, d = jax.lax.scan(step, jnp.zeros((), t_mesh.dtype), (t_mesh, d_meas, start, e_start))
-    return d
-
-
 @partial(jax.jit, static_argnames=("model", "has_motor"))
 def predict_channels(model, params: dict, data: dict, has_motor: bool):
     """Full-rate predictions (torque at the motor, kinematic theta_motor/N - theta) for concatenated runs.
@@ -164,7 +129,9 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     dtype = mech.M.dtype
     gc = st.index("GC")
     theta, v, a, tau = data["theta"], data["v"], data["a"], data["tau"]
-    gap = st.has_transmission and has_motor and "backlash" in model.effects
+    active = Active(model, params)
+    # Effects with a mesh law of their own replay the twist along the measured angles (motor encoder needed).
+    mesh_laws = active.with_hook("replay_mesh") if st.has_transmission and has_motor else ()
     if st.has_transmission:
         e1 = st.index("E1")
         n1 = params["transmission"]["hd_ratio"]
@@ -186,7 +153,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     ctx = EffectContext(t=data["t"], theta=theta, v=v, theta_gear=theta, theta_motor=theta_motor,
                         mesh_twist=jnp.zeros_like(theta), tau_motor=tau)
     levels, f, e, t_mesh = jax.vmap(
-        lambda c, tl: _sample_terms(model, params, mech, c, tl, k_mesh, e1, gap))(ctx, t_lin)
+        lambda c, tl: _sample_terms(active, params, mech, st.has_transmission, c, tl, k_mesh, e1, mesh_laws))(ctx, t_lin)
 
     # LuGre bristles along the measured velocity (exact update, rate frozen at the mean velocity of a step).
     # Torque through the bearing from the measured torque: at a run's start the bristles are set to
@@ -237,16 +204,14 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     else:
         tau_pred = (j_eff * a_gc + d_eff * v + friction - rf) / mech.ratio
     if st.has_transmission:
-        if gap:
+        twist = None
+        if mesh_laws:
             # Twist from the measured angles (up to the encoders' relative zero, which cancels).
             d_meas = theta_motor / n1 - n2 * (theta - e + theta_bf)
-            bl = params["effects"]["backlash"]
-            half_gap = 0.5 * n2 * bl["width"]
-            ic = data["contact_index"]
-            e0 = data["contact_sign"] * half_gap + t_mesh[ic] / k_mesh - d_meas[ic]
-            e_start = jnp.zeros_like(d_meas).at[data["start_index"]].set(e0)
-            twist = _gap_replay(t_mesh, d_meas, data["start"], half_gap, k_mesh, e_start)
-        else:
+            mesh = MeshReplay(t_mesh, d_meas, data["start"], data["start_index"], data["contact_index"],
+                              data["contact_sign"], k_mesh)
+            _, twist = active.replay_mesh(mech, mesh)
+        if twist is None:
             twist = t_mesh / k_mesh
         kin_pred = theta_bf + twist / n2 - e
     else:

@@ -130,7 +130,8 @@ class Analysis:
         return s0, sb
 
     def _physical(self, params) -> dict:
-        """Fitted values projected onto the configuration's constraints (Fs >= Fc, >= 0 where required)."""
+        """Fitted values projected onto the configuration's constraints (Fs >= Fc, >= 0 where required) and
+        the effects' parameter bounds (`Param.bounds`)."""
         params = jax.tree_util.tree_map(np.asarray, params)
         for section, keys in SCHEMA.items():
             if section not in params:
@@ -141,8 +142,11 @@ class Analysis:
                     params[section][key] = np.maximum(params[section][key], floor)
         fr = params["friction"]
         fr["stiction"] = np.maximum(fr["stiction"], fr["coulomb"])
-        if "backlash" in params["effects"]:
-            params["effects"]["backlash"]["width"] = np.maximum(params["effects"]["backlash"]["width"], 0.0)
+        for name, p in params["effects"].items():  # every effect parameter into its physical bounds
+            for key, spec in REGISTRY[name].parameters.items():
+                lo, hi = spec.bounds
+                if lo > -np.inf or hi < np.inf:
+                    p[key] = np.clip(p[key], lo, hi)
         return params
 
     def _base_labels(self, layout) -> list[str]:

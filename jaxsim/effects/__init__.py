@@ -1,33 +1,27 @@
-"""Registry of physical effects: one module per effect, one line per effect here.
+"""Physical effects: one module per effect, one line per shipped effect here.
 
     from jaxsim.effects import REGISTRY
     REGISTRY["backlash"].parameters
 
-Adding an effect: write `effects/my_effect.py` with a subclass of `Effect`, and add
-one `register(...)` line below. Tests parametrised over `REGISTRY` pick it up.
+Adding an effect: write a subclass of `Effect` (jaxsim.effects.base: parameters with units,
+neutral defaults and bounds; hooks) in a file of its own, anywhere, and `register()` an
+instance; the plant, the diagnosis and campaign variables ("NAME.PARAM") then use it through
+`Active`. A shipped effect lives in `effects/my_effect.py` with one `register(...)` line below;
+tests parametrised over `REGISTRY` pick it up.
 """
 
 from __future__ import annotations
 
+from .active import Active
 from .backlash import Backlash
-from .base import Effect, EffectContext, Param
+from .base import Effect, EffectContext, MeshReplay, Param
 from .encoder_error import EncoderError
 from .friction_asymmetry import FrictionAsymmetry
 from .friction_scale import FrictionScale
 from .mesh_ripple import MeshRipple
 from .motor_cogging import MotorCogging
 from .position_friction import PositionFriction
-
-REGISTRY: dict[str, Effect] = {}
-
-
-def register(effect: Effect) -> Effect:
-    """Add an effect under its stable name; a second effect of the same name is refused."""
-    if effect.name in REGISTRY:
-        raise ValueError(f"effect '{effect.name}' is already registered")
-    REGISTRY[effect.name] = effect
-    return effect
-
+from .registry import REGISTRY, register, unregister
 
 register(PositionFriction())
 register(FrictionAsymmetry())
@@ -37,4 +31,4 @@ register(MotorCogging())
 register(EncoderError())
 register(FrictionScale())
 
-__all__ = ["REGISTRY", "Effect", "EffectContext", "Param", "register"]
+__all__ = ["REGISTRY", "Active", "Effect", "EffectContext", "MeshReplay", "Param", "register", "unregister"]

@@ -1,13 +1,21 @@
-"""The effect interface: a physical effect is a small set of optional hooks.
+"""The effect interface: a physical effect is one file, a subclass of `Effect`.
 
-An effect has parameters (each with default, unit and meaning); at its defaults
-it must leave the plant unchanged. The simulation calls three hooks, each a pure
-function of one scenario:
+An effect declares its parameters (each with default, unit, meaning and physical bounds);
+at its defaults it must leave the plant unchanged. The simulation and the diagnosis call
+its hooks through one `jaxsim.effects.Active` (the effects of a model with their
+parameters), each hook a pure function of one scenario:
 
     friction_levels(p, ctx, levels) -> levels   bearing friction parameters (LuGre)
     force(p, ctx, params, mech)     -> (n,)     generalised force on the bodies
     encoder_error(p, ctx)           -> rad      band-encoder reading error
     initial_offset(p, params, mech) -> (n,)     initial body angles (e.g. which flank a gap starts on)
+    replay_mesh(p, mech, mesh)      -> rad      mesh twist along a measured motion (diagnosis; a mesh
+                                                nonlinearity such as backlash's dead zone)
+
+How the diagnosis fits the effect is declared beside its parameters: `fit_free` (fitted
+directly), `fit_polar` ((amplitude, phase) pairs fitted as u = A cos, w = A sin) and
+`diagnosis_overrides` (shape-setting values); `fit_free = None` fits every parameter
+that is not in a polar pair (jaxsim.diagnosis.candidates).
 
 `friction_levels` runs at every plant substep, or, for an effect with `levels_per_tick =
 True` (its levels depend on angles and time only, and multiply), once per controller period.
@@ -19,6 +27,7 @@ a part of the drive train (backlash needs the pinion/gear mesh) say so in
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, ClassVar, NamedTuple
 
 import jax.numpy as jnp
@@ -28,9 +37,35 @@ from ..fastmath import sincos
 
 @dataclasses.dataclass(frozen=True)
 class Param:
-    default: Any  # float, or a tuple of floats for an array parameter
+    default: Any  # float, or a tuple of floats for an array parameter: the neutral value
     unit: str  # rotary unit; the linear axis reads rad -> m, N m -> N
     meaning: str
+    # Physical range (inclusive) of every element: values outside are refused when the effect is added,
+    # fitted values are projected into it, campaign variables on the parameter are checked against it.
+    bounds: tuple[float, float] = (-math.inf, math.inf)
+
+    def outside(self, value) -> bool:
+        """True if any element of `value` lies outside `bounds`."""
+        lo, hi = self.bounds
+        return bool(((jnp.asarray(value) < lo) | (jnp.asarray(value) > hi)).any())
+
+
+class MeshReplay(NamedTuple):
+    """The mesh along a measured motion (diagnosis kinematic channel), at the HD output, per sample.
+
+    t_mesh: the torque the mesh carries, from the measured motor torque and motion (N m);
+    d_meas: the twist from the measured angles, up to the encoders' relative zero (rad);
+    start: 1.0 at the first sample of each run; start_index, contact_index: per run, its first
+    sample and the first sample where the mesh carries torque; contact_sign: the sign of that
+    torque (the flank a pinion resting in a gap first meets); k_mesh: the linear mesh stiffness."""
+
+    t_mesh: Any
+    d_meas: Any
+    start: Any
+    start_index: Any
+    contact_index: Any
+    contact_sign: Any
+    k_mesh: Any
 
 
 class EffectContext(NamedTuple):
@@ -55,6 +90,10 @@ class Effect:
     # by < a K 1e-4 meanwhile; friction levels are held over each substep anyway). Per-period
     # effects are applied before the per-substep ones (the shipped ones all multiply, so commute).
     levels_per_tick: ClassVar[bool] = False
+    # Fitting (jaxsim.diagnosis.candidates): parameters fitted directly (None: all but the polar pairs),
+    # and (amplitude, phase) pairs fitted in polar form.
+    fit_free: ClassVar[tuple[str, ...] | None] = None
+    fit_polar: ClassVar[tuple[tuple[str, str], ...] | None] = None
 
     def default_params(self) -> dict:
         return {k: jnp.asarray(spec.default, dtype=float) for k, spec in self.parameters.items()}
@@ -75,6 +114,23 @@ class Effect:
     def initial_offset(self, p: dict, params: dict, mech):
         """Offset of the initial body angles dq, rad (n,), or None: state the effect starts in."""
         return None
+
+    def replay_mesh(self, p: dict, mech, mesh: MeshReplay):
+        """The mesh twist d (rad at the HD output) along a measured motion, or None: the linear
+        compliance t_mesh / k_mesh. An effect that makes the mesh nonlinear returns its twist here;
+        in the replay it then acts through that twist, not through its `force`."""
+        return None
+
+    def diagnosis_overrides(self, t_max: float) -> dict:
+        """Shape-setting parameter values for fitting the effect to runs of up to `t_max` s."""
+        return {}
+
+    def hooks(self) -> set[str]:
+        """The hooks this effect defines (overrides of Effect's neutral ones)."""
+        return {name for name in HOOKS if getattr(type(self), name) is not getattr(Effect, name)}
+
+
+HOOKS = ("friction_levels", "force", "encoder_error", "initial_offset", "replay_mesh")
 
 
 def same_length(p: dict, *keys: str) -> str | None:

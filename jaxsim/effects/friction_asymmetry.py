@@ -14,9 +14,9 @@ class FrictionAsymmetry(Effect):
     name = "friction_asymmetry"
     summary = "Coulomb, Stribeck and viscous levels differ by direction of rotation"
     parameters = {
-        "coulomb": Param(0.0, "1", "relative asymmetry a of Fc: Fc(+/-) = Fc (1 +/- a)"),
-        "stiction": Param(0.0, "1", "relative asymmetry of Fs"),
-        "viscous": Param(0.0, "1", "relative asymmetry of Fv"),
+        "coulomb": Param(0.0, "1", "relative asymmetry a of Fc: Fc(+/-) = Fc (1 +/- a)", (-1.0, 1.0)),
+        "stiction": Param(0.0, "1", "relative asymmetry of Fs", (-1.0, 1.0)),
+        "viscous": Param(0.0, "1", "relative asymmetry of Fv", (-1.0, 1.0)),
     }
 
     def friction_levels(self, p, ctx, levels):

@@ -21,6 +21,8 @@ class MeshRipple(Effect):
         "phase": Param((0.0, 0.0), "rad", "phase of each harmonic"),
         "teeth": Param(0.0, "1", "tooth passes per bearing revolution; 0: the configuration's gear_teeth"),
     }
+    fit_free = ()  # teeth: the configuration's
+    fit_polar = (("amplitude", "phase"),)
 
     def check(self, p):
         return same_length(p, "amplitude", "phase")

@@ -20,6 +20,8 @@ class MotorCogging(Effect):
         "phase": Param((0.0, 0.0), "rad", "phase of each harmonic"),
         "periods_per_rev": Param(6.0, "1", "cogging periods per motor revolution P"),
     }
+    fit_free = ()  # periods_per_rev: the motor's
+    fit_polar = (("amplitude", "phase"),)
 
     def check(self, p):
         return same_length(p, "amplitude", "phase")

@@ -12,6 +12,8 @@ levels for S equal sectors, linearly interpolated around the circle (a Stribeck
 curve per sector, as the seed recommends).
 """
 
+import math
+
 from .base import Effect, Param, fourier, harmonics, periodic_interp, same_length
 
 _K = 4  # harmonics carried by default
@@ -27,9 +29,12 @@ class PositionFriction(Effect):
         "coulomb_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fc"),
         "stiction_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fs"),
         "stiction_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fs"),
-        "sector_coulomb": Param((1.0,) * _S, "1", "Fc factor per equal sector, from 0 rad"),
-        "sector_stiction": Param((1.0,) * _S, "1", "Fs factor per equal sector, from 0 rad"),
+        "sector_coulomb": Param((1.0,) * _S, "1", "Fc factor per equal sector, from 0 rad", (0.0, math.inf)),
+        "sector_stiction": Param((1.0,) * _S, "1", "Fs factor per equal sector, from 0 rad", (0.0, math.inf)),
     }
+    # The sector tables duplicate the Fourier terms for a fit: they stay at their defaults.
+    fit_free = ("coulomb_cos", "coulomb_sin", "stiction_cos", "stiction_sin")
+    fit_polar = ()
 
     def check(self, p):
         if (p["sector_coulomb"] < 0).any() or (p["sector_stiction"] < 0).any():

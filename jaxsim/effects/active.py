@@ -1,0 +1,85 @@
+"""The effects of one model with their parameters: every hook loop, written once.
+
+    active = Active(model, params)          # model.effects, in order, with params["effects"][name]
+    force = active.force(ctx, params, mech, start=mech.B * tau)
+    levels = active.friction_levels(ctx, params["friction"])
+
+The plant (jaxsim.plant), the closed loop and the diagnosis replay (jaxsim.diagnosis.channels)
+call the effects only through it, so an effect defined anywhere (a subclass of `Effect`,
+registered with `jaxsim.effects.register`) is simulated, fitted and swept with no other code.
+Sums start from the caller's value and add the effects in the model's order (the results do
+not depend on which caller sums).
+"""
+
+from __future__ import annotations
+
+from .base import EffectContext, MeshReplay
+from .registry import REGISTRY
+
+
+class Active:
+    def __init__(self, model, params: dict, skip: tuple[str, ...] = ()):
+        """The effects of `model` (names in the registry) less `skip`, with their parameters from `params`."""
+        names = tuple(n for n in model.effects if n not in skip)
+        self.names = names
+        self._entries = tuple((REGISTRY[n], params["effects"][n]) for n in names)
+
+    def __bool__(self) -> bool:
+        return bool(self._entries)
+
+    def with_hook(self, hook: str) -> tuple[str, ...]:
+        """Names of the effects that define `hook` (jaxsim.effects.base.HOOKS)."""
+        return tuple(e.name for e, _ in self._entries if hook in e.hooks())
+
+    def without(self, names) -> Active:
+        """The same effects less `names`."""
+        out = object.__new__(Active)
+        out._entries = tuple((e, p) for e, p in self._entries if e.name not in names)
+        out.names = tuple(e.name for e, _ in out._entries)
+        return out
+
+    def force(self, ctx: EffectContext, params: dict, mech, start):
+        """`start` plus every effect's generalised force (n,)."""
+        for effect, p in self._entries:
+            f = effect.force(p, ctx, params, mech)
+            if f is not None:
+                start = start + f
+        return start
+
+    def friction_levels(self, ctx: EffectContext, levels: dict, per_tick: bool | None = None) -> dict:
+        """`levels` through the effects' friction_levels hooks; `per_tick` True / False: only the effects
+        evaluated once per controller period (Effect.levels_per_tick) / only the others; None: all."""
+        for effect, p in self._entries:
+            if per_tick is None or effect.levels_per_tick == per_tick:
+                levels = effect.friction_levels(p, ctx, levels)
+        return levels
+
+    def has_per_tick_levels(self) -> bool:
+        return any(e.levels_per_tick for e, _ in self._entries)
+
+    def encoder_error(self, ctx: EffectContext, start):
+        """`start` plus every effect's band-encoder reading error (rad)."""
+        for effect, p in self._entries:
+            e = effect.encoder_error(p, ctx)
+            if e is not None:
+                start = start + e
+        return start
+
+    def initial_offset(self, params: dict, mech, start):
+        """`start` plus every effect's offset of the initial body angles (n,)."""
+        for effect, p in self._entries:
+            offset = effect.initial_offset(p, params, mech)
+            if offset is not None:
+                start = start + offset
+        return start
+
+    def replay_mesh(self, mech, mesh: MeshReplay):
+        """(names, twist): the effects that replay the mesh twist and the twist of the first of them
+        (each effect's replay is a whole mesh law, they do not compose); ((), None) if none does."""
+        names = self.with_hook("replay_mesh")
+        for effect, p in self._entries:
+            if effect.name in names:
+                twist = effect.replay_mesh(p, mech, mesh)
+                if twist is not None:
+                    return names, twist
+        return (), None

@@ -17,7 +17,7 @@ classical torque command, before saturation. By default the episode starts from 
 one decision, 5 ms): the start transient is where the bearing friction shows (rms over the first 5 s
 of the median of 32 training scenarios: classical 1.76 arcsec, with LuGre compensation 0.33); after
 the campaign's 10 s pre-roll the classical error is down to the 0.01 arcsec sensor-noise floor
-(docs/rl.md). The plant stays float64 (jaxsim.simulate.closed_loop_tick); observations and actions
+(docs/rl.md). The plant stays float64 (jaxsim.simulate.ClosedLoop); observations and actions
 are float32.
 
 ## Decision rate

@@ -4,7 +4,9 @@
     trace = simulate(model, params, "sine-velocity", profile_params("sine-velocity"),
                      jax.random.PRNGKey(0), n_ticks=60_000)
 
-One scenario per call; batch with `jax.vmap` over params / profile params / keys.
+One scenario per call; batch with `jax.vmap` over params / profile params / keys. The loop
+itself is `ClosedLoop` (one road for every caller); `simulate` and `run_ticks` are its
+jitted entry points.
 With `record=True` every tick's signals come back (a `Trace`); with `record=False`
 only running error statistics (`Summary`), so 10 000 scenarios x 120 s fit in memory.
 """
@@ -126,146 +128,237 @@ class Carry(NamedTuple):
     # evaluate it many times per tick (jax.lax.optimization_barrier does not survive XLA's CPU
     # pipeline). Test stand, 4 substeps: 3x the tick's cost (jax.profiler).
     ref_next: Reference
+    # For a smooth profile, the exact reference at the anchor of the interval the next ticks' references
+    # are interpolated in (`ClosedLoop.run`: anchors at ticks 1, 17, 33, ...); else unused.
+    anchor: Reference
+
+
+class ClosedLoop:
+    """The closed loop of one scenario: sensors -> controller -> `model.substeps` plant substeps per tick.
+
+        loop = ClosedLoop(model, params, profile, profile_p)   # integrator, prepared track, once
+        carry = loop.initial()
+        carry, trace = loop.run(key, carry, first_tick, n_ticks)
+
+    Built inside a traced function (jit, vmap, grad), once per scenario; `tick` is one controller
+    period, `run` a stretch of them on `lax.scan`. Everything that drives the loop goes through it:
+    `simulate`, the campaign, the gymnasium environment (jaxsim.rl.core), diffsim, the diagnosis's
+    tracking replay, so a scenario gets the same numerics on every road."""
+
+    def __init__(self, model, params: dict, profile: str, profile_p: dict):
+        self.model, self.params, self.profile = model, params, profile
+        self.raw_profile_p = profile_p
+        self.profile_p = prepare(profile, profile_p)  # track constants once, not per substep
+        self.dtype = jnp.result_type(params["load"]["inertia"])
+        self.integ = make_integrator(model, params)
+        self.theta_fn = PROFILES[profile][0]
+        self.smooth = profile in SMOOTH_PROFILES
+        self.T = jnp.asarray(model.dt, self.dtype)
+
+    @property
+    def ratio(self):
+        """Total gear ratio N (motor angle = N bearing angle)."""
+        return self.integ.mech.ratio
+
+    def reference(self, t) -> Reference:
+        """The profile exactly at time t (s)."""
+        return evaluate(self.theta_fn, self.profile_p, t)
+
+    def initial(self) -> Carry:
+        """At rest on the reference at t = 0."""
+        # The profile's raw parameters here, as every run so far started (prepared track constants give
+        # the same angle to rounding, not to the bit).
+        t0 = jnp.zeros((), self.dtype)
+        ref0 = evaluate(self.theta_fn, self.raw_profile_p, t0)
+        ref1 = evaluate(self.theta_fn, self.raw_profile_p, t0 + jnp.asarray(self.model.dt, self.dtype))
+        return Carry(initial_state(self.model, self.params), initial_controller_state(self.params, ref0), ref0,
+                     initial_summary(self.dtype), ref1, ref1)
+
+    def tick(self, carry: Carry, k, noise, record: bool = True, tau_extra=None, ref_after: Reference | None = None):
+        """One controller period from `carry` at tick index `k` (t = k dt).
+
+        `noise`: two standard normals (encoder, torque sensor; ignored without `model.noise`);
+        `tau_extra`: an external torque (N m, motor shaft) added to the command before saturation
+        (a learned compensator's action; None: none); `ref_after`: the reference at t = (k + 2) dt,
+        for the next tick (None: evaluated here). Pure: returns (next carry, `Trace` row or None)."""
+        model, params, integ, dtype = self.model, self.params, self.integ, self.dtype
+        # The period as a constant made here, inside the scan body: XLA folds it into the tick's arithmetic
+        # (self.T, made outside, would enter the scan as an operand and round differently).
+        T = jnp.asarray(model.dt, dtype)
+        mech = integ.mech
+        state, cstate, ref, acc, ref_end, anchor = carry
+        t = jnp.asarray(k).astype(dtype) * T
+        meas = measure(model, params, integ, state, ref, t, noise)
+        cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio, tau_extra)
+        s = state
+        r0 = ref
+        friction = jnp.zeros((), dtype)
+        # The reference exactly at the end of the period (the next tick's, which the controller
+        # sees) comes from the carry; between, it is interpolated at the substep points
+        # (plant.interpolate_reference). The one after it is evaluated here for the next tick.
+        if ref_after is None:
+            ref_after = self.reference((jnp.asarray(k) + 1).astype(dtype) * T + T)
+        # Friction levels of the slowly varying effects (position, time): once per period.
+        tick_levels = tick_friction_levels(model, params, integ, state, ref, t)
+        bristle = None  # the first substep's predictor evaluates the friction at v_n
+        # The interpolated references are used all over the substeps: stored once (fastmath.stored; XLA on
+        # CPU would recompute them in each consumer), as are the substeps' own much-used values (`one`).
+        one = runtime_one(t)
+        for j in range(model.substeps):
+            t0 = t + j * integ.h
+            last = j == model.substeps - 1
+            r1 = ref_end if last else Reference(*(stored(x, one) for x in interpolate_reference(
+                ref, ref_end, T, (j + 1) / model.substeps)))
+            s, friction, bristle = substep(model, params, integ, s, tau_cmd, t0, r0, r1, tick_levels,
+                                           bristle, one)
+            r0 = r1
+        encoder_error = meas.position_error
+        bearing_error = -(dot(mech.b, state.dq))
+        instrument_error = -(dot(mech.gear, state.dq))
+        if record:
+            omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
+                           + (meas.motor_offset - cstate.motor_offset) / T)
+            out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
+                        meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
+                        ref.omega + dot(mech.b, state.dp), mech.ratio)
+        else:
+            out = None
+        acc_next = Summary(
+            n=acc.n + 1,
+            sum_error=acc.sum_error + encoder_error,
+            sum_error2=acc.sum_error2 + encoder_error**2,
+            max_error=jnp.maximum(acc.max_error, encoder_error),
+            min_error=jnp.minimum(acc.min_error, encoder_error),
+            max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
+            max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
+            # isfinite of the sum of the angles: NaN and inf propagate through it, and it stays elementwise
+            # (jnp.all over the n angles would be a reduction kernel per tick).
+            finite=acc.finite & jnp.isfinite(encoder_error) & jnp.isfinite(dot(jnp.ones_like(mech.b), s.dq)),
+            sum_instrument_error=acc.sum_instrument_error + instrument_error,
+            sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
+            max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
+            min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
+            max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + dot(mech.b, state.dp))),
+            n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
+        )
+        return Carry(s, cstate_next, r0, acc_next, ref_after, anchor), out
+
+    def run(self, key, carry: Carry, first_tick, n_ticks: int, record: bool = True, tau_extra=None):
+        """Advance by `n_ticks` (static) periods from `carry` at tick index `first_tick`, the sensor noise of
+        tick k drawn under `key` (`tick_noise`) and `tau_extra` (N m, motor shaft; None: none) held.
+
+        Returns (carry, Trace of the ticks or None). Chunked runs (progress bars, campaigns, env
+        steps) call this repeatedly; a smooth profile's reference at tick k is the same whatever the
+        split (`_references`), so the result equals one long call: bit for bit when every call starts
+        on a multiple of NOISE_CHUNK ticks (campaign segments do), else to rounding (the same numbers,
+        computed in other fused kernels)."""
+        model, dtype = self.model, self.dtype
+
+        def tick(carry, x):
+            k, noise, ref_after = x
+            return self.tick(carry, k, noise, record, tau_extra, ref_after=ref_after)
+
+        ticks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
+
+        # A chunk of up to NOISE_CHUNK ticks gets its inputs prepared together, ahead of its scan:
+        # - the sensor noise (on CPU, XLA would otherwise recompute the hash and erf_inv in each
+        #   consumer of the reading);
+        # - for a smooth profile (SMOOTH_PROFILES: the field track), the reference (`_references`).
+        def chunk(carry, ks):
+            noise = jax.vmap(lambda k: tick_noise(model, key, k, dtype))(ks)
+            if not self.smooth:
+                return jax.lax.scan(tick, carry, (ks, noise, None))
+            refs, next_anchor = self._references(carry, ks)
+            carry, outs = jax.lax.scan(tick, carry, (ks, noise, refs))
+            return carry._replace(anchor=next_anchor(carry)), outs
+
+        n_chunks, rest = divmod(n_ticks, NOISE_CHUNK)
+        parts = []
+        if n_chunks:
+            carry, outs = jax.lax.scan(chunk, carry, ticks[:n_chunks * NOISE_CHUNK].reshape(n_chunks, NOISE_CHUNK))
+            parts.append(jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), outs))
+        if rest or not n_chunks:
+            carry, outs = chunk(carry, ticks[n_chunks * NOISE_CHUNK:])
+            parts.append(outs)
+        if len(parts) == 2:
+            return carry, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), *parts)
+        return carry, parts[0]
+
+
+    def _references(self, carry: Carry, ks):
+        """The references a chunk of ticks `ks` (consecutive, at most NOISE_CHUNK) hands on to the next tick,
+        at ticks j = ks + 2, and a function of the carry after the chunk giving the carry's next anchor.
+
+        A smooth profile is evaluated exactly at the anchors, ticks 1 + NOISE_CHUNK m, and by quintic Hermite
+        interpolation (plant.interpolate_reference) between two anchors: the reference at tick j is one
+        function of j, however a run is split into calls (the campaign's segments, the environment's
+        steps). The field track changes on time scales of minutes (a hundred seconds at the zenith
+        limit), so over 16 ms the interpolation error, ~(T_chunk / tau)^6, is below float64 rounding,
+        while the track's atan2/arcsin and their derivatives are a tenth of a tick's cost when evaluated
+        every tick. A whole chunk starting on an anchor (the campaign's, simulate's) needs one new
+        anchor; any other stretch, two."""
+        C, dtype, T = NOISE_CHUNK, self.dtype, self.T
+        n = ks.shape[0]
+
+        def exact(tick):
+            return self.reference(tick.astype(dtype) * T)
+
+        def aligned(carry):
+            # The chunk's references lie in one interval, from the carried anchor (= carry.ref_next) on.
+            end = exact(ks[-1] + 2)
+            s = (jnp.arange(1, n, dtype=dtype) / n).reshape((-1,) + (1,) * jnp.ndim(end.theta))
+            inner = interpolate_reference(carry.ref_next, end, n * T, s)  # (n - 1, ...) by broadcasting
+            return Reference(*(jnp.concatenate([a, b[None]]) for a, b in zip(inner, end, strict=True)))
+
+        def any_start(carry):
+            # j - 1 runs over ks + 1: at most two intervals, [a0, a1] and [a1, a2].
+            m0 = (ks[0] + 1) // C
+            a0, a1, a2 = carry.anchor, exact(C * (m0 + 1) + 1), exact(C * (m0 + 2) + 1)
+            second = (ks + 1) // C > m0  # per tick: in the second interval
+            phase = ((ks + 1) % C).astype(dtype)
+            shape = (-1,) + (1,) * jnp.ndim(a0.theta)
+
+            def pick(x, y):
+                return jnp.where(second.reshape(shape), y[None], x[None])
+
+            left = Reference(*(pick(x, y) for x, y in zip(a0, a1, strict=True)))
+            right = Reference(*(pick(x, y) for x, y in zip(a1, a2, strict=True)))
+            s = (phase / C).reshape(shape)
+            inner = interpolate_reference(left, right, C * T, s)
+            on = (phase == 0).reshape(shape)
+            refs = Reference(*(jnp.where(on, x, y) for x, y in zip(left, inner, strict=True)))
+            crossed = (ks[-1] + 2) // C > m0
+            anchor = Reference(*(jnp.where(crossed, y, x) for x, y in zip(a0, a1, strict=True)))
+            return refs, anchor
+
+        if n < C:
+            refs, anchor = any_start(carry)
+            return refs, lambda after: anchor
+        # A whole chunk: the aligned form, computed outside the cond (so that XLA compiles it as every aligned
+        # run always has), replaced by the general one where the chunk does not start on an anchor. The next
+        # anchor of an aligned chunk is the reference it ends on, which the loop carries on as ref_next: it is
+        # taken from the carry after the chunk, not from the chunk's evaluation of it (a second consumer of
+        # that value would change how XLA fuses the aligned chunk, and so its rounding).
+        on_anchor = (ks[0] + 1) % C == 1
+        fast = aligned(carry)
+        refs, anchor = jax.lax.cond(on_anchor, lambda c: (fast, c.anchor), any_start, carry)
+
+        def next_anchor(after):
+            return Reference(*(jnp.where(on_anchor, x, y) for x, y in zip(after.ref_next, anchor, strict=True)))
+
+        return refs, next_anchor
 
 
 def initial_carry(model, params: dict, profile: str, profile_p: dict) -> Carry:
-    """At rest on the reference at t = 0."""
-    dtype = jnp.result_type(params["load"]["inertia"])
-    theta_fn = PROFILES[profile][0]
-    t0 = jnp.zeros((), dtype)
-    ref0 = evaluate(theta_fn, profile_p, t0)
-    ref1 = evaluate(theta_fn, profile_p, t0 + jnp.asarray(model.dt, dtype))
-    return Carry(initial_state(model, params), initial_controller_state(params, ref0), ref0, initial_summary(dtype),
-                 ref1)
-
-
-def closed_loop_tick(model, params: dict, profile: str, profile_p: dict, integ, carry: Carry, k, noise,
-                     record: bool = True, tau_extra=None, ref_after: Reference | None = None):
-    """One controller period of the closed loop: sensors -> controller -> `model.substeps` plant substeps.
-
-    `k` is the tick index (t = k dt), `noise` two standard normals (encoder, torque sensor;
-    ignored without `model.noise`), `integ` = `make_integrator(model, params)`, `tau_extra`
-    an external torque (N m, motor shaft) added to the command before saturation (a learned
-    compensator's action; None: none), `ref_after` the reference at t = (k + 2) dt, for the
-    next tick (None: evaluated here). Pure: returns (next carry, `Trace` row or None). The
-    building block of `run_ticks` and of the gymnasium environment (envs/)."""
-    theta_fn = PROFILES[profile][0]
-    dtype = jnp.result_type(params["load"]["inertia"])
-    mech = integ.mech
-    T = jnp.asarray(model.dt, dtype)
-    state, cstate, ref, acc, ref_end = carry
-    t = jnp.asarray(k).astype(dtype) * T
-    meas = measure(model, params, integ, state, ref, t, noise)
-    cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio, tau_extra)
-    s = state
-    r0 = ref
-    friction = jnp.zeros((), dtype)
-    # The reference exactly at the end of the period (the next tick's, which the controller
-    # sees) comes from the carry; between, it is interpolated at the substep points
-    # (plant.interpolate_reference). The one after it is evaluated here for the next tick.
-    if ref_after is None:
-        ref_after = evaluate(theta_fn, profile_p, (jnp.asarray(k) + 1).astype(dtype) * T + T)
-    # Friction levels of the slowly varying effects (position, time): once per period.
-    tick_levels = tick_friction_levels(model, params, integ, state, ref, t)
-    bristle = None  # the first substep's predictor evaluates the friction at v_n
-    # The interpolated references are used all over the substeps: stored once (fastmath.stored; XLA on
-    # CPU would recompute them in each consumer), as are the substeps' own much-used values (`one`).
-    one = runtime_one(t)
-    for j in range(model.substeps):
-        t0 = t + j * integ.h
-        last = j == model.substeps - 1
-        r1 = ref_end if last else Reference(*(stored(x, one) for x in interpolate_reference(
-            ref, ref_end, T, (j + 1) / model.substeps)))
-        s, friction, bristle = substep(model, params, integ, s, tau_cmd, t0, r0, r1, tick_levels,
-                                       bristle, one)
-        r0 = r1
-    encoder_error = meas.position_error
-    bearing_error = -(dot(mech.b, state.dq))
-    instrument_error = -(dot(mech.gear, state.dq))
-    if record:
-        omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
-                       + (meas.motor_offset - cstate.motor_offset) / T)
-        out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
-                    meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
-                    ref.omega + dot(mech.b, state.dp), mech.ratio)
-    else:
-        out = None
-    acc_next = Summary(
-        n=acc.n + 1,
-        sum_error=acc.sum_error + encoder_error,
-        sum_error2=acc.sum_error2 + encoder_error**2,
-        max_error=jnp.maximum(acc.max_error, encoder_error),
-        min_error=jnp.minimum(acc.min_error, encoder_error),
-        max_abs_instrument_error=jnp.maximum(acc.max_abs_instrument_error, jnp.abs(instrument_error)),
-        max_abs_torque=jnp.maximum(acc.max_abs_torque, jnp.abs(tau_cmd)),
-        # isfinite of the sum of the angles: NaN and inf propagate through it, and it stays elementwise
-        # (jnp.all over the n angles would be a reduction kernel per tick).
-        finite=acc.finite & jnp.isfinite(encoder_error) & jnp.isfinite(dot(jnp.ones_like(mech.b), s.dq)),
-        sum_instrument_error=acc.sum_instrument_error + instrument_error,
-        sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
-        max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
-        min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
-        max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + dot(mech.b, state.dp))),
-        n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
-    )
-    return Carry(s, cstate_next, r0, acc_next, ref_after), out
+    """At rest on the reference at t = 0 (`ClosedLoop.initial`)."""
+    return ClosedLoop(model, params, profile, profile_p).initial()
 
 
 @partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
 def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Carry, first_tick, n_ticks: int,
               record: bool = True):
-    """Advance the closed loop by `n_ticks` periods from `carry` (tick index `first_tick`).
-
-    Returns (carry, Trace of the ticks or None). Chunked runs (progress bars,
-    campaigns) call this repeatedly; the result equals one long call, bit for bit when every
-    call's length is a multiple of NOISE_CHUNK (campaign segments are), else to rounding (a
-    smooth profile's interpolation anchors sit at other ticks)."""
-    dtype = jnp.result_type(params["load"]["inertia"])
-    integ = make_integrator(model, params)
-    profile_p = prepare(profile, profile_p)  # track constants once, not per substep
-
-    smooth = profile in SMOOTH_PROFILES
-    theta_fn = PROFILES[profile][0]
-    T = jnp.asarray(model.dt, dtype)
-
-    def tick(carry, x):
-        k, noise, ref_after = x
-        return closed_loop_tick(model, params, profile, profile_p, integ, carry, k, noise, record,
-                                ref_after=ref_after)
-
-    ticks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
-
-    # A chunk of NOISE_CHUNK ticks gets its inputs prepared together, ahead of its scan:
-    # - the sensor noise (on CPU, XLA would otherwise recompute the hash and erf_inv in each
-    #   consumer of the reading);
-    # - for a smooth profile (SMOOTH_PROFILES: the field track), the reference: evaluated exactly
-    #   once per chunk, at its far end, and by quintic Hermite interpolation
-    #   (plant.interpolate_reference) from the carried one at the ticks between. The field track
-    #   changes on time scales of minutes (a hundred seconds at the zenith limit), so over 16 ms the
-    #   interpolation error, ~(T_chunk / tau)^6, is below float64 rounding, while the track's
-    #   atan2/arcsin and their derivatives were ~65 ns of a ~560 ns micado tick.
-    def chunk(carry, ks):
-        n = ks.shape[0]
-        noise = jax.vmap(lambda k: tick_noise(model, key, k, dtype))(ks)
-        refs = None
-        if smooth:
-            anchor = evaluate(theta_fn, profile_p, (ks[-1] + 2).astype(dtype) * T)
-            s = (jnp.arange(1, n, dtype=dtype) / n).reshape((-1,) + (1,) * jnp.ndim(anchor.theta))
-            inner = interpolate_reference(carry.ref_next, anchor, n * T, s)  # (n - 1, ...) by broadcasting
-            refs = Reference(*(jnp.concatenate([a, b[None]]) for a, b in zip(inner, anchor, strict=True)))
-        return jax.lax.scan(tick, carry, (ks, noise, refs))
-
-    n_chunks, rest = divmod(n_ticks, NOISE_CHUNK)
-    parts = []
-    if n_chunks:
-        carry, outs = jax.lax.scan(chunk, carry, ticks[:n_chunks * NOISE_CHUNK].reshape(n_chunks, NOISE_CHUNK))
-        parts.append(jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), outs))
-    if rest or not n_chunks:
-        carry, outs = chunk(carry, ticks[n_chunks * NOISE_CHUNK:])
-        parts.append(outs)
-    if len(parts) == 2:
-        return carry, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), *parts)
-    return carry, parts[0]
+    """`ClosedLoop(model, params, profile, profile_p).run(key, carry, first_tick, n_ticks, record)`, jitted."""
+    return ClosedLoop(model, params, profile, profile_p).run(key, carry, first_tick, n_ticks, record)
 
 
 def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: int, record: bool = True):

@@ -9,6 +9,7 @@ import pytest
 from envs.derotator import DerotatorEnv
 from jaxsim import ARCSEC
 from jaxsim.cli import main
+from jaxsim.params import merge
 from jaxsim.rl.compare import held_out_ids, shipped_models
 from jaxsim.rl.policies import Policy, apply_policy, init_mlp, load_policy, save_policy
 from jaxsim.rl.scenarios import TRAIN_SEED
@@ -52,10 +53,9 @@ def test_json_schema_and_files(run):
 
 def _scenario(ss, i):
     from jaxsim.campaign.scenarios import profile_constants
-    from jaxsim.rl import core
 
     scen = ss.inputs([i])
-    params = core.merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
+    params = merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
     pp = {**profile_constants(ss.spec), **{k: v[0] for k, v in scen.profile_varying.items()}}
     return params, pp, scen.key[0]
 

@@ -12,6 +12,8 @@ from envs.derotator import DerotatorEnv
 from envs.vector import DerotatorVectorEnv, SB3VecEnv
 from jaxsim import ARCSEC
 from jaxsim.campaign.scenarios import profile_constants
+from jaxsim.mechanics import build_mechanics
+from jaxsim.params import merge
 from jaxsim.rl import core
 from jaxsim.simulate import simulate
 
@@ -60,7 +62,7 @@ def test_zero_action_reproduces_the_plain_closed_loop_and_the_reward_formula(env
     obs0, info = env.reset(seed=3)
     ss = env.scenarios
     scen = ss.inputs([info["scenario"]])
-    params = core.merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
+    params = merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
     pp = {**profile_constants(ss.spec), **{k: v[0] for k, v in scen.profile_varying.items()}}
     k, n_steps = env.env_spec.ticks_per_step, 6
     n_pre = env.env_spec.pre_roll_ticks
@@ -81,6 +83,32 @@ def test_zero_action_reproduces_the_plain_closed_loop_and_the_reward_formula(env
         assert not term and not trunc
 
 
+def test_env_steps_and_the_campaign_loop_give_the_same_trajectory(env):
+    """One scenario through the environment's 5-tick steps and through `simulate` (the campaign's road,
+    16-tick chunks, anchored at the same ticks): the same references at every step end and the same
+    instrument angle, to the rounding of the absolute track angle (the same arithmetic, compiled into other
+    kernels). The oracle is the campaign's loop, called once."""
+    env.reset(seed=5)
+    ss = env.scenarios
+    scen = env._scenario
+    params, pp = core.scenario_params(ss.constants, jax.tree_util.tree_map(lambda x: x[0], scen))
+    k, n_pre, n_steps = env.env_spec.ticks_per_step, env.env_spec.pre_roll_ticks, 19  # 100 ticks: 6 anchors
+    tr = simulate(ss.model, params, "field", pp, scen.key[0], n_pre + k * n_steps + 1)
+    gear = np.asarray(build_mechanics(ss.model.structure, params).gear)  # instrument angle = gear . q
+    state = env._state
+    for j in range(n_steps):
+        state, *_ = core.batched_step(env.env_spec, env.scales, ss.constants, scen, state, np.zeros(1))
+        tick = n_pre + (j + 1) * k  # the next tick of the env's state
+        ref = state.carry.ref
+        # The track is F(t) - F(0) with F ~ 1 rad: its rounding is ~1e-16 rad, which the interpolated alpha
+        # (second differences over 16 ms) amplifies to ~1e-12 rad/s^2.
+        assert float(ref.theta[0]) == pytest.approx(float(tr.theta_ref[tick]), rel=0, abs=1e-15)
+        assert float(ref.omega[0]) == pytest.approx(float(tr.omega_ref[tick]), rel=1e-8)
+        assert float(ref.alpha[0]) == pytest.approx(float(tr.alpha_ref[tick]), rel=0, abs=1e-11)
+        instrument = -float(np.asarray(state.carry.plant.dq)[0] @ gear)
+        assert instrument == pytest.approx(float(tr.instrument_error[tick]), rel=0, abs=1e-15)  # rad
+
+
 def test_action_adds_its_torque_before_saturation(env):
     """One step with action a from the same state: the first tick's command rises by a Fs/N exactly."""
     env.reset(seed=4)
@@ -92,16 +120,15 @@ def test_action_adds_its_torque_before_saturation(env):
                                    np.array([act]))
         out[act] = float(st.row.tau_classical[0]) + act * float(env.scales.action_torque)
     # the classical part of the last tick differs (the loop reacts), so check the first tick directly
-    from jaxsim.plant import make_integrator
-    from jaxsim.simulate import closed_loop_tick, tick_noise
+    from jaxsim.simulate import ClosedLoop, tick_noise
 
     params, pp = core.scenario_params(env.scenarios.constants, jax.tree_util.tree_map(lambda x: x[0], env._scenario))
-    integ = make_integrator(env.scenarios.model, params)
+    loop = ClosedLoop(env.scenarios.model, params, "field", pp)
     carry = jax.tree_util.tree_map(lambda x: x[0], state.carry)
     k = int(state.tick[0])
     noise = tick_noise(env.scenarios.model, env._scenario.key[0], k, np.float64)
-    taus = [float(closed_loop_tick(env.scenarios.model, params, "field", pp, integ, carry, k, noise, True,
-                                   np.float64(x * float(env.scales.action_torque)))[1].tau_command) for x in (0.0, a)]
+    taus = [float(loop.tick(carry, k, noise, True, np.float64(x * float(env.scales.action_torque)))[1].tau_command)
+            for x in (0.0, a)]
     assert taus[1] - taus[0] == pytest.approx(a * 2 * 1700.0 / (160 * 471 / 17), rel=1e-9)
     assert abs(taus[1]) < 2.0  # below the motor's 2 N m limit: unsaturated
 

@@ -1,7 +1,7 @@
 """The pure, vmappable core of the derotator environment (envs/derotator.py is its stateful shell).
 
 One *episode* is one field-rotation track of the campaign scenario space (jaxsim.campaign): the
-classical closed loop (`simulate.closed_loop_tick`) tracks the preset track from rest for
+classical closed loop (`simulate.ClosedLoop`, the campaign's) tracks the preset track from rest for
 `pre_roll` s on its own (the start transient), then for `exposure` s the agent adds a
 compensation torque every `ticks_per_step` controller periods (zero-order hold in between).
 
@@ -14,7 +14,7 @@ Every function takes one scenario; `batched_reset` / `batched_step` are `jax.vma
 scenarios with the constants shared, jitted once per shape. Units (docs/rl.md):
 
 - action a in [-1, 1] -> torque a * scales.action_torque (N m at the motor shaft, 2 Fs / N), added to the
-  classical torque command before saturation (`tau_extra` of closed_loop_tick);
+  classical torque command before saturation (`tau_extra` of ClosedLoop.tick);
 - observation: OBSERVATION below, each quantity divided by its scale, clipped to +-OBS_BOUND;
 - reward of a step: -(mean over its ticks of e^2) / error_scale^2 - action_penalty a^2,
   e = theta_ref - band encoder reading (the requirement's error).
@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import ARCSEC
+from ..params import merge
 
 # name, unit, meaning: the columns of the observation vector, in this order
 OBSERVATION: tuple[tuple[str, str, str], ...] = (
@@ -168,16 +169,16 @@ def make_scales(spec: EnvSpec, params: dict, error_scale_arcsec: float = ERROR_S
     )
 
 
-def merge(const: dict, varying: dict) -> dict:
-    """The nominal tree with the scenario's varying leaves put in."""
-    out = dict(const)
-    for k, v in varying.items():
-        out[k] = merge(const[k], v) if isinstance(v, dict) else v
-    return out
-
-
 def scenario_params(const: Constants, scenario: Scenario) -> tuple[dict, dict]:
     return merge(const.params, scenario.varying), {**const.profile, **scenario.profile_varying}
+
+
+def scenario_loop(spec: EnvSpec, const: Constants, scenario: Scenario):
+    """The closed loop of one scenario (built once per traced function)."""
+    from ..simulate import ClosedLoop
+
+    params, pp = scenario_params(const, scenario)
+    return ClosedLoop(spec.model, params, spec.profile, pp)
 
 
 def observe(scales: Scales, ratio, row: Row) -> jnp.ndarray:
@@ -203,62 +204,43 @@ def reward(scales: Scales, mean_error2, action) -> jnp.ndarray:
     return jnp.where(jnp.isfinite(r), r, -1e6)
 
 
-def advance(spec: EnvSpec, params: dict, profile_p: dict, integ, key, carry, first_tick, tau, n_ticks: int):
-    """`n_ticks` closed-loop ticks from `carry` with the external torque `tau` (N m, motor shaft) held.
+def advance(loop, key, carry, first_tick, tau, n_ticks: int):
+    """`n_ticks` ticks of the closed loop `loop` (`scenario_loop`) from `carry` with the external torque
+    `tau` (N m, motor shaft) held: `ClosedLoop.run`, the campaign's road, with its sensor noise and
+    reference schedule.
 
-    Returns (carry, last Row, sum of e^2 over the ticks in rad^2). The sensor noise of tick k is
-    `tick_noise(model, key, k)`: the numbers `run_ticks` and the campaigns draw."""
-    from ..simulate import closed_loop_tick, tick_noise
-
-    model = spec.model
-    dtype = jnp.result_type(params["load"]["inertia"])
-    ks = jnp.asarray(first_tick, jnp.int32) + jnp.arange(n_ticks, dtype=jnp.int32)
-    noise = jax.vmap(lambda k: tick_noise(model, key, k, dtype))(ks)
-    tau = jnp.asarray(tau, dtype)
-
-    def body(c, x):
-        carry, _, s2 = c
-        k, nz = x
-        carry, out = closed_loop_tick(model, params, spec.profile, profile_p, integ, carry, k, nz, True, tau)
-        row = Row(out.encoder_error, out.omega_ref, out.alpha_ref, out.theta_ref, out.omega_motor,
-                  out.tau_command - tau)
-        return (carry, row, s2 + out.encoder_error**2), None
-
-    zero = jnp.zeros((), dtype)
-    row0 = Row(zero, zero, zero, zero, zero, zero)
-    (carry, row, s2), _ = jax.lax.scan(body, (carry, row0, zero), (ks, noise))
+    Returns (carry, last Row, sum of e^2 over the ticks in rad^2)."""
+    tau = jnp.asarray(tau, loop.dtype)
+    carry, out = loop.run(key, carry, first_tick, n_ticks, record=True, tau_extra=tau)
+    s2 = jnp.zeros((), loop.dtype)
+    for i in range(n_ticks):  # in tick order (n_ticks is a handful)
+        s2 = s2 + out.encoder_error[i] ** 2
+    row = Row(out.encoder_error[-1], out.omega_ref[-1], out.alpha_ref[-1], out.theta_ref[-1], out.omega_motor[-1],
+              out.tau_command[-1] - tau)
     return carry, row, s2
 
 
 def reset_scenario(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario):
     """From rest on the track: the classical loop alone for the pre-roll. Returns (state, observation)."""
-    from ..plant import make_integrator
-    from ..simulate import initial_carry
-
-    params, pp = scenario_params(const, scenario)
-    integ = make_integrator(spec.model, params)
-    carry = initial_carry(spec.model, params, spec.profile, pp)
-    carry, row, _ = advance(spec, params, pp, integ, scenario.key, carry, 0, 0.0, spec.pre_roll_ticks)
+    loop = scenario_loop(spec, const, scenario)
+    carry, row, _ = advance(loop, scenario.key, loop.initial(), 0, 0.0, spec.pre_roll_ticks)
     state = EnvState(carry, jnp.asarray(spec.pre_roll_ticks, jnp.int32), jnp.zeros((), jnp.int32), row)
-    return state, observe(scales, integ.mech.ratio, row)
+    return state, observe(scales, loop.ratio, row)
 
 
 def env_step(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario, state: EnvState, action):
     """One env step: `ticks_per_step` ticks with the action's torque held.
 
     Returns (state, observation, reward, terminated, mean e^2 over the step's ticks in rad^2)."""
-    from ..plant import make_integrator
-
-    params, pp = scenario_params(const, scenario)
-    integ = make_integrator(spec.model, params)
-    a = jnp.clip(jnp.asarray(action, jnp.result_type(params["load"]["inertia"])).reshape(()), -1.0, 1.0)
-    carry, row, s2 = advance(spec, params, pp, integ, scenario.key, state.carry, state.tick, a * scales.action_torque,
+    loop = scenario_loop(spec, const, scenario)
+    a = jnp.clip(jnp.asarray(action, loop.dtype).reshape(()), -1.0, 1.0)
+    carry, row, s2 = advance(loop, scenario.key, state.carry, state.tick, a * scales.action_torque,
                              spec.ticks_per_step)
     mean_e2 = s2 / spec.ticks_per_step
     state = EnvState(carry, state.tick + spec.ticks_per_step, state.step + 1, row)
     finite = jnp.isfinite(mean_e2) & jnp.all(jnp.isfinite(carry.plant.dq))
     terminated = ~finite | (jnp.abs(row.encoder_error) > RUNAWAY_ARCSEC * ARCSEC)
-    return state, observe(scales, integ.mech.ratio, row), reward(scales, mean_e2, a), terminated, mean_e2
+    return state, observe(scales, loop.ratio, row), reward(scales, mean_e2, a), terminated, mean_e2
 
 
 def _reset_key(spec: EnvSpec) -> EnvSpec:

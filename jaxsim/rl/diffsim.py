@@ -57,16 +57,13 @@ def masked(layers, mask):
 
 def episode_loss(spec, scales, const, layers, scenario, state, n_steps: int, window_steps: int):
     """-(mean reward) of one scenario over `n_steps` decisions from `state`, the policy acting."""
-    from ..plant import make_integrator
-
-    params, pp = core.scenario_params(const, scenario)
-    integ = make_integrator(spec.model, params)
+    loop = core.scenario_loop(spec, const, scenario)
 
     @jax.checkpoint
     def body(st, _):
-        a = apply_policy(layers, ACTIVATION, OUTPUT, core.observe(scales, integ.mech.ratio, st.row))
-        carry, row, s2 = core.advance(spec, params, pp, integ, scenario.key, st.carry, st.tick,
-                                      a * scales.action_torque, spec.ticks_per_step)
+        a = apply_policy(layers, ACTIVATION, OUTPUT, core.observe(scales, loop.ratio, st.row))
+        carry, row, s2 = core.advance(loop, scenario.key, st.carry, st.tick, a * scales.action_torque,
+                                      spec.ticks_per_step)
         r = core.reward(scales, s2 / spec.ticks_per_step, a)
         return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), r
 

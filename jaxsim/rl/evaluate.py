@@ -59,11 +59,9 @@ class Metrics:
 
 
 def _initial(spec, const, scenario):
-    from ..simulate import initial_carry
-
-    params, pp = core.scenario_params(const, scenario)
-    carry = initial_carry(spec.model, params, spec.profile, pp)
-    zero = jnp.zeros((), jnp.result_type(params["load"]["inertia"]))
+    loop = core.scenario_loop(spec, const, scenario)
+    carry = loop.initial()
+    zero = jnp.zeros((), loop.dtype)
     return core.EnvState(carry, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), core.Row(*([zero] * 6)))
 
 
@@ -79,13 +77,11 @@ def run_segment(spec, scales, const, scenarios, states, layers, activation, outp
     Decision d (counted from t = 0 in `EnvState.step`) is the policy's from d >= `engage` on (else action 0;
     no policy: `layers` empty); the error statistics restart before decision `pre` (the exposure's start).
     Both are traced, so one compilation serves every phase."""
-    from ..plant import make_integrator
     from ..simulate import initial_summary
 
     def one(s, st):
-        params, pp = core.scenario_params(const, s)
-        integ = make_integrator(spec.model, params)
-        dtype = jnp.result_type(params["load"]["inertia"])
+        loop = core.scenario_loop(spec, const, s)
+        dtype = loop.dtype
         fresh = initial_summary(dtype)
 
         def body(st, _):
@@ -94,13 +90,12 @@ def run_segment(spec, scales, const, scenarios, states, layers, activation, outp
             st = st._replace(carry=st.carry._replace(summary=summary))
             if layers:
                 # the float32 observation the environment hands an agent, in float64
-                obs = core.observe(scales, integ.mech.ratio, st.row).astype(jnp.float32).astype(dtype)
+                obs = core.observe(scales, loop.ratio, st.row).astype(jnp.float32).astype(dtype)
                 a = apply_policy(layers, activation, output, obs).astype(jnp.float32).astype(dtype)  # float32 action
                 a = jnp.where(st.step >= engage, a, 0.0)
             else:
                 a = jnp.zeros((), dtype)
-            carry, row, _ = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
-                                         spec.ticks_per_step)
+            carry, row, _ = core.advance(loop, s.key, st.carry, st.tick, a * scales.action_torque, spec.ticks_per_step)
             return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), a * a
 
         st, a2 = jax.lax.scan(body, st, None, length=n)
@@ -186,17 +181,13 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
 @partial(jax.jit, static_argnames=("spec", "activation", "output"))
 def _episode_returns(spec, scales, const, scenarios, layers, activation, output):
     def one(s):
-        from ..plant import make_integrator
-
         st, _ = core.reset_scenario(spec, scales, const, s)
-        params, pp = core.scenario_params(const, s)
-        integ = make_integrator(spec.model, params)
+        loop = core.scenario_loop(spec, const, s)
 
         def body(st, _):
-            obs = core.observe(scales, integ.mech.ratio, st.row).astype(jnp.float32).astype(st.row.omega_ref.dtype)
+            obs = core.observe(scales, loop.ratio, st.row).astype(jnp.float32).astype(st.row.omega_ref.dtype)
             a = apply_policy(layers, activation, output, obs).astype(jnp.float32).astype(obs.dtype)
-            carry, row, s2 = core.advance(spec, params, pp, integ, s.key, st.carry, st.tick, a * scales.action_torque,
-                                          spec.ticks_per_step)
+            carry, row, s2 = core.advance(loop, s.key, st.carry, st.tick, a * scales.action_torque, spec.ticks_per_step)
             return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), \
                 core.reward(scales, s2 / spec.ticks_per_step, a)
 

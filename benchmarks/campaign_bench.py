@@ -21,7 +21,7 @@ so it runs the sine-velocity profile without position friction or backlash: a ch
 than the campaign's, so the ratio is a lower bound of JAX's advantage.
 
 XLA: the script asks for `--devices` host devices (default: the CPU count) and the code
-generation flags of `derot bench` (jaxsim.bench.XLA_HOST_FLAGS) through XLA_FLAGS before JAX
+generation flags of `derot bench` (jaxsim.runtime.xla_flags) through XLA_FLAGS before JAX
 starts; flags already in XLA_FLAGS win. Called after JAX started (a test), it runs on the
 devices there are and says so. The machine may be shared: the load average before and
 after is printed.
@@ -49,16 +49,11 @@ def _load() -> str:
 
 
 def configure_xla(devices: int) -> str:
-    """Set XLA_FLAGS for `devices` host devices and derot bench's code generation, before JAX starts."""
-    from jax._src import xla_bridge  # backends_are_initialized: no public equivalent
+    """derot's process policy (jaxsim.runtime.apply): XLA_FLAGS for `devices` host devices and the CPU
+    code generation, before JAX starts, and float64."""
+    from jaxsim import runtime
 
-    from jaxsim.bench import host_device_flags
-
-    if xla_bridge.backends_are_initialized():
-        return f"JAX had started already: XLA_FLAGS left as they were ({os.environ.get('XLA_FLAGS', '') or 'unset'})"
-    os.environ["XLA_FLAGS"] = host_device_flags(devices) if devices > 1 else \
-        " ".join(f for f in host_device_flags(2).split() if "device_count" not in f)
-    return f"XLA_FLAGS={os.environ['XLA_FLAGS']}"
+    return runtime.apply(devices)[1]
 
 
 def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int | None, seed: int):
@@ -81,8 +76,7 @@ def time_campaign(spec, out, quiet: bool) -> dict:
     import xarray as xr
 
     from jaxsim.campaign import run_campaign, run_chunk
-    from jaxsim.campaign.results import chunk_path
-    from jaxsim.campaign.runner import chunk_ids, n_chunks
+    from jaxsim.campaign.layout import chunk_ids, chunk_path, n_chunks
 
     t0 = time.perf_counter()
     result = run_campaign(spec, out, quiet=quiet)
@@ -149,7 +143,7 @@ def gpu_notes() -> list[str]:
         "progress syncs once per segment (10 s of simulated time): negligible next to the scan.",
         "CPU-specific, outside the hot path: --xla_force_host_platform_device_count and XLA's CPU codegen flags "
         "(ignored on a GPU; there the GPUs are the devices), and the automatic chunk size reads host memory "
-        "(runner.available_memory), not the GPU's.",
+        "(layout.available_memory), not the GPU's.",
         "What a GPU run needs: far more lanes per compiled call (lanes is part of the spec and of the results' "
         "bits): a scan of 130 000 ticks costs kernel launches per tick whatever the width, so 512 lanes would "
         "leave an H100 idle; lanes = 4096..10 000 (one block: the whole campaign) makes it one scan.",

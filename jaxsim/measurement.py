@@ -4,18 +4,18 @@ A simulated run is written in the same format as a measured one, so the same
 commands can compare, diagnose and fit both. Columns of the spec come first;
 simulation-only truths (`theta_bearing_true`, `theta_instrument_true`,
 `friction_torque`, `tau_command`) follow as extra columns, which readers ignore.
-Files are written to a temporary name and renamed, so a failed or interrupted
-run leaves nothing behind.
+Files are written to a temporary name and renamed (jaxsim.files), so a failed or
+interrupted run leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .files import atomic_write_text
 
 FORMAT = "derot-measurement"
 VERSION = 1
@@ -47,18 +47,6 @@ def trace_columns(trace) -> dict[str, np.ndarray]:
     }
 
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_run(path: str | Path, columns: dict[str, np.ndarray], sidecar: dict, comments: list[str] = ()) -> Path:
     """Write RUN.csv and RUN.json (the sidecar) atomically; returns the CSV path."""
     path = Path(path)
@@ -76,9 +64,9 @@ def write_run(path: str | Path, columns: dict[str, np.ndarray], sidecar: dict, c
 
     sidecar = {"format": FORMAT, "version": VERSION, **sidecar}
     json_path = path.with_suffix(".json")
-    _atomic_write(json_path, lambda f: json.dump(sidecar, f, indent=1))
+    atomic_write_text(json_path, lambda f: json.dump(sidecar, f, indent=1))
     try:
-        _atomic_write(path, write_csv)
+        atomic_write_text(path, write_csv)
     except BaseException:
         json_path.unlink(missing_ok=True)
         raise

@@ -22,8 +22,7 @@ from conftest import run_campaign_from_text
 
 from jaxsim import ARCSEC
 from jaxsim.campaign import load_spec, run_campaign, run_chunk
-from jaxsim.campaign.results import RESULTS, SUMMARY
-from jaxsim.campaign.runner import METRICS
+from jaxsim.campaign.layout import METRICS, RESULTS, SUMMARY
 from jaxsim.campaign.scenarios import FLAG_BITS
 from jaxsim.campaign.spec import VARIABLES
 from jaxsim.config import load_config

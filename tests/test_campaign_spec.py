@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from jaxsim.campaign import CampaignError, load_spec, with_overrides
+from jaxsim.campaign.layout import auto_chunk_size
 from jaxsim.campaign.results import prepare_output
-from jaxsim.campaign.runner import auto_chunk_size, segments
+from jaxsim.campaign.runner import segments
 from jaxsim.campaign.sampling import sample_design
 from jaxsim.campaign.scenarios import FLAG_BITS, compiled_effects, make_plan, track_zenith_distances
 from jaxsim.campaign.spec import VARIABLES

@@ -2,15 +2,17 @@
 
     derot campaign --workers 2                 # a LocalCluster of 2 worker processes, here
     derot campaign --scheduler tcp://host:8786 # the workers of an existing cluster
+    run_campaign(spec, out, Dask(workers=2))   # from Python (jaxsim.campaign.driver)
 
-Each chunk is one task, `chunk_task(spec, index)`: it calls the pure
-`runner.run_chunk(spec, index)` in the worker and returns the chunk's numpy arrays. The
-client (the `derot campaign` process) writes every chunk file itself, atomically, as the
-tasks complete (`distributed.as_completed`), then assembles results.nc and summary.json as
-an in-process run does. So resume works the same (a chunk is on disk whole or not at all;
-`--resume` computes only the missing ones, on the cluster or not), and the results are the
-same, bit for bit: a scenario's block of `lanes` scenarios is the compiled unit, whatever
-process, device or chunk it runs in (docs/campaigns.md, Determinism).
+`Dask` is the campaign driver's executor for a cluster. Each chunk is one task,
+`chunk_task(spec, index)`: it calls the pure `runner.run_chunk(spec, index)` in the worker
+and returns the chunk's numpy arrays, which the executor yields as the tasks complete
+(`distributed.as_completed`). The client (the `derot campaign` process, the driver) writes
+every chunk file itself, atomically, then assembles results.nc and summary.json as for an
+in-process run. So resume works the same (a chunk is on disk whole or not at all; `--resume`
+computes only the missing ones, on the cluster or not), and the results are the same, bit
+for bit: a scenario's block of `lanes` scenarios is the compiled unit, whatever process,
+device or chunk it runs in (docs/campaigns.md, Determinism).
 
 Workers:
 
@@ -36,8 +38,10 @@ import logging
 import os
 import time
 import uuid
-from pathlib import Path
 
+from .layout import auto_chunk_size
+from .results import version_info
+from .runner import run_chunk
 from .spec import CampaignError, CampaignSpec
 
 TASK_PREFIX = "derot-chunk"
@@ -127,8 +131,6 @@ def n_workers(client) -> int:
 def resolve_chunk_size(spec: CampaignSpec, workers: int) -> CampaignSpec:
     """The automatic chunk size for single-device workers, small enough that every worker gets
     CHUNKS_PER_WORKER chunks if n allows (results do not depend on it)."""
-    from .runner import auto_chunk_size
-
     if spec.chunk_size > 0:
         return spec
     size = auto_chunk_size(spec.lanes, spec.n, devices=1)
@@ -143,8 +145,6 @@ def resolve_chunk_size(spec: CampaignSpec, workers: int) -> CampaignSpec:
 def chunk_task(spec: CampaignSpec, index: int) -> tuple[int, dict, float]:
     """What a worker runs: (index, run_chunk's arrays, wall seconds). Importable (not in __main__),
     so the worker imports it once and its plan and compilation stay cached in the process."""
-    from .runner import run_chunk
-
     t0 = time.perf_counter()
     arrays = run_chunk(spec, index)
     return index, arrays, time.perf_counter() - t0
@@ -153,8 +153,6 @@ def chunk_task(spec: CampaignSpec, index: int) -> tuple[int, dict, float]:
 def worker_info() -> dict:
     """derot / JAX versions and XLA_FLAGS of a worker (client.run)."""
     import jax
-
-    from .results import version_info
 
     return {"derot": version_info(), "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "devices": [str(d) for d in jax.local_devices()]}
@@ -200,43 +198,45 @@ def run_chunks(client, spec: CampaignSpec, todo, log=None):
             client.cancel(pending)
 
 
-def run_campaign_distributed(spec: CampaignSpec, out, resume: bool = False, quiet: bool = False, log=None,
-                             workers: int | None = None, scheduler: str | None = None):
-    """`runner.run_campaign` with the chunks on Dask: the same directory, files and results."""
-    from tqdm import tqdm
+class Dask:
+    """The campaign driver's executor on Dask: a new LocalCluster of `workers` processes for the
+    run, or the workers of the cluster at `scheduler` (one of the two)."""
 
-    from . import results
-    from .runner import CampaignResult, chunk_ids, make_plan, n_chunks
+    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+        self.workers, self.scheduler = workers, scheduler
+        self.client = None
+        self.n_workers = 0
 
-    log = log or (lambda msg: None)
-    t0 = time.perf_counter()
-    plan = make_plan(spec)
-    with dask_client(workers, scheduler, log) as client:
-        if scheduler is not None:
-            check_workers(client, log)
-        k = n_workers(client) or 1
-        spec, done = results.prepare_output(out, plan, resolve_chunk_size(spec, k), resume, log)
-        plan = dataclasses.replace(plan, spec=spec)
-        todo = [i for i in range(n_chunks(spec)) if i not in done]
-        remaining = int(sum(len(chunk_ids(spec, i)) for i in todo))
-        log(f"campaign {spec.name}: {spec.n} scenarios on {plan.config.name}, {n_chunks(spec)} chunks of "
-            f"{spec.chunk_size} ({spec.lanes} lanes per compiled call) on {k} Dask worker(s); "
-            f"{len(done)} chunk(s) already done")
-        bar = tqdm(total=remaining, unit="scen", desc=spec.name, disable=quiet or not remaining, smoothing=0.1,
-                   bar_format="{l_bar}{bar}| {n:.0f}/{total} scenarios [{elapsed}<{remaining}, {rate_fmt}]{postfix}")
-        try:
-            for finished, (index, arrays, wall_s) in enumerate(run_chunks(client, spec, todo, log), 1):
-                results.write_chunk(out, plan, index, arrays, wall_s=wall_s)
-                bar.set_postfix_str(f"{finished}/{len(todo)} chunks")
-                bar.update(len(arrays["scenario"]))
-        finally:
-            bar.close()
-    dataset = results.assemble(out, plan)
-    summary = results.write_summary(out, plan, dataset, wall_s=time.perf_counter() - t0, computed=len(todo),
-                                    resumed=len(done))
-    # scenario_steps_per_s sums the chunks' times over the workers (a rate per worker); this one is the
-    # campaign's: its scenario-steps over its wall time, cluster start included.
-    summary["dask"] = {"workers": k, "scheduler": scheduler or "LocalCluster",
-                       "scenario_steps_per_s_wall": summary["scenario_steps"] / summary["wall_s"]}
-    results._write_json(Path(out) / results.SUMMARY, summary)
-    return CampaignResult(str(out), dataset, summary, len(todo), len(done))
+    @contextlib.contextmanager
+    def session(self, log):
+        with dask_client(self.workers, self.scheduler, log) as client:
+            if self.scheduler is not None:
+                check_workers(client, log)
+            self.client, self.n_workers = client, n_workers(client) or 1
+            try:
+                yield self
+            finally:
+                self.client = None
+
+    def resolve_chunk_size(self, spec: CampaignSpec) -> CampaignSpec:
+        return resolve_chunk_size(spec, self.n_workers)
+
+    def where(self) -> str:
+        return f" on {self.n_workers} Dask worker(s)"
+
+    def run(self, plan, todo, progress=None, status=None):
+        """Yield (chunk index, arrays, wall seconds) in completion order; `progress` and `status` hear
+        of a chunk when the caller asks for the next one, i.e. once it has written this one."""
+        todo = list(todo)
+        for finished, (index, arrays, wall_s) in enumerate(run_chunks(self.client, plan.spec, todo), 1):
+            yield index, arrays, wall_s
+            if status:
+                status(f"{finished}/{len(todo)} chunks")
+            if progress:
+                progress(len(arrays["scenario"]))
+
+    def summary_extra(self, summary: dict) -> dict:
+        # scenario_steps_per_s sums the chunks' times over the workers (a rate per worker); this one is the
+        # campaign's: its scenario-steps over its wall time, cluster start included.
+        return {"dask": {"workers": self.n_workers, "scheduler": self.scheduler or "LocalCluster",
+                         "scenario_steps_per_s_wall": summary["scenario_steps"] / summary["wall_s"]}}

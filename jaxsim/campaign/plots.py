@@ -16,7 +16,7 @@
   with the +-2 arcsec lines.
 - `index.html`: the summary table, the pictures, the worst scenarios and the flag counts.
 
-Matplotlib runs headless (Agg). Every file is written atomically (results.atomic_write).
+Matplotlib runs headless (Agg). Every file is written atomically (jaxsim.files.atomic_write).
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
-from .results import SUMMARY, atomic_write
+from .layout import MANIFEST, SUMMARY
 from .scenarios import FLAG_BITS
 
 HEATMAP, CDF, ZENITH, TRACES, INDEX = "heatmap.png", "cdf.png", "zenith.png", "worst_traces.png", "index.html"
@@ -283,7 +284,6 @@ def zenith(ds, path: Path, title: str) -> Path | None:
 
 def spec_of(ds, out_dir=None):
     """The campaign spec behind a results Dataset (its `spec` attribute, else DIR/campaign.json)."""
-    from .results import MANIFEST
     from .spec import from_dict
 
     if "spec" in ds.attrs:
@@ -301,14 +301,14 @@ def _trace_fn():
     if _TRACE_FN is None:
         import jax
 
+        from ..params import merge
         from ..simulate import simulate
-        from .runner import _merge
         from .scenarios import PROFILE
 
         @partial(jax.jit, static_argnames=("model", "n_ticks"))
         def run(model, const, varying, pp_const, pp_var, keys, n_ticks):
             def one(v, ppv, key):
-                tr = simulate(model, _merge(const, v), PROFILE, {**pp_const, **ppv}, key, n_ticks, record=True)
+                tr = simulate(model, merge(const, v), PROFILE, {**pp_const, **ppv}, key, n_ticks, record=True)
                 return tr.encoder_error, tr.instrument_error, tr.tau_command
 
             return jax.vmap(one)(varying, pp_var, keys)

@@ -5,8 +5,9 @@
     DIR/results.nc             every scenario: variables as coordinates, metrics as variables
     DIR/summary.json           the summary (keys: docs/campaigns.md)
 
-Every file is written to a temporary name in the same directory, flushed to disk and
-renamed (os.replace), so a reader sees a whole file or none, after a crash too. A
+(The names: jaxsim.campaign.layout.) Every file is written to a temporary name in the same
+directory, flushed to disk and renamed (jaxsim.files.atomic_write), so a reader sees a
+whole file or none, after a crash too. A
 resumed campaign (`resume=True`) keeps the chunk files that open and belong to its
 spec (hash), drops partial or damaged ones, and computes the rest; results.nc is
 assembled from the chunks alone, so it is the same whether or not the campaign was
@@ -15,30 +16,31 @@ interrupted.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import math
-import os
 import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write, write_json
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from .layout import (
+    CHUNKS,
+    ENGINE,
+    FORMAT,
+    FORMAT_VERSION,
+    MANIFEST,
+    METRICS,
+    RESULTS,
+    STATES,
+    SUMMARY,
+    chunk_ids,
+    chunk_path,
+    n_chunks,
+)
 from .scenarios import FLAG_BITS, Plan
-from .spec import VARIABLES, CampaignError, CampaignSpec
-
-MANIFEST = "campaign.json"
-CHUNKS = "chunks"
-RESULTS = "results.nc"
-SUMMARY = "summary.json"
-FORMAT = "derot-campaign"
-FORMAT_VERSION = 1
-ENGINE = "netcdf4"
-
-
-def chunk_path(out, index: int) -> Path:
-    return Path(out) / CHUNKS / f"chunk_{index:05d}.nc"
+from .spec import VARIABLES, CampaignError, CampaignSpec, path_variable, variable
 
 
 def version_info() -> dict:
@@ -57,73 +59,9 @@ def version_info() -> dict:
     return {"package": __version__, "git": rev}
 
 
-# ---------------------------------------------------------------------------------- atomic writes
-
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _current_umask()
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: Path, write) -> None:
-    """write(tmp_path) then fsync and os.replace onto `path`; nothing left behind on failure."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes it 0600; a plain file's mode instead
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _write_json(path: Path, data: dict) -> None:
-    def write(tmp):
-        tmp.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n", encoding="utf-8")
-    atomic_write(path, write)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.bool_, bool)):
-        return bool(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
-
-
 # --------------------------------------------------------------------------------- the directory
 
 def _manifest(plan: Plan, spec: CampaignSpec) -> dict:
-    from .runner import n_chunks
-
     return {"format": FORMAT, "format_version": FORMAT_VERSION, "spec_hash": plan.hash, "spec": spec.to_dict(),
             "chunk_size": spec.chunk_size, "n_chunks": n_chunks(spec), "n_scenarios": spec.n,
             "config": plan.config.name, "version": version_info()}
@@ -155,15 +93,13 @@ def _differences(a: dict, b: dict, prefix="") -> list[str]:
 
 def prepare_output(out, plan: Plan, spec: CampaignSpec, resume: bool, log) -> tuple[CampaignSpec, set[int]]:
     """Create (or check, when resuming) the directory; returns (spec with the chunk layout, finished chunks)."""
-    import dataclasses
-
     out = Path(out)
     manifest_path = out / MANIFEST
     if not resume:
         if manifest_path.exists() or any((out / CHUNKS).glob("chunk_*.nc")):
             raise CampaignError(f"{out} already holds a campaign; resume it with --resume, or choose another --out")
         out.mkdir(parents=True, exist_ok=True)
-        _write_json(manifest_path, _manifest(plan, spec))
+        write_json(manifest_path, _manifest(plan, spec))
         return spec, set()
     manifest = read_manifest(out)
     if manifest.get("spec_hash") != plan.hash:
@@ -178,8 +114,6 @@ def prepare_output(out, plan: Plan, spec: CampaignSpec, resume: bool, log) -> tu
     spec = dataclasses.replace(spec, chunk_size=size)
     for stale in (out / CHUNKS).glob(".chunk_*.part"):
         stale.unlink(missing_ok=True)  # a write interrupted before its rename
-    from .runner import n_chunks
-
     done = set()
     for index in range(n_chunks(spec)):
         path = chunk_path(out, index)
@@ -199,11 +133,10 @@ def chunk_dataset(plan: Plan, arrays: dict, attrs: dict):
     """The xarray Dataset of one chunk's scenarios (the same layout as results.nc)."""
     import xarray as xr
 
-    from .runner import METRICS, STATES
-
     ids = np.asarray(arrays["scenario"], np.int64)
     coords = {"scenario": ("scenario", ids, {"meaning": "scenario number (row of the design)"})}
-    for name, var in VARIABLES.items():
+    for name in plan.spec.variables():
+        var = variable(name)
         coords[name] = ("scenario", plan.design[name][ids], {"units": var.unit, "meaning": var.meaning})
     data = {}
     for name, (unit, meaning) in METRICS.items():
@@ -234,8 +167,6 @@ def read_chunk(path: Path, plan: Plan, spec: CampaignSpec, index: int):
     """The chunk's Dataset if it opens and belongs to this spec and layout, else None."""
     import xarray as xr
 
-    from .runner import chunk_ids
-
     try:
         with xr.open_dataset(path, engine=ENGINE) as ds:
             ds = ds.load()
@@ -263,8 +194,6 @@ def results_attrs(plan: Plan) -> dict:
 def assemble(out, plan: Plan):
     """results.nc from the chunk files (all of them must be there); returns the Dataset."""
     import xarray as xr
-
-    from .runner import n_chunks
 
     parts = []
     chunk_wall = 0.0
@@ -303,6 +232,7 @@ def worst_scenarios(ds, k: int = 10) -> list[dict]:
     rms = ds["rms"].values
     key = np.where(np.isfinite(rms), rms, np.inf)
     order = [i for i in np.argsort(-key, kind="stable") if sim[i]][:k]
+    names = [n for n in ds.coords if n in VARIABLES or not isinstance(path_variable(n), str)]
     rows = []
     for i in order:
         rows.append({
@@ -316,14 +246,12 @@ def worst_scenarios(ds, k: int = 10) -> list[dict]:
             "passed": bool(ds["passed"].values[i]),
             "flags": flag_names(int(ds["flags"].values[i])),
             "flag_reason": str(ds["flag_reason"].values[i]),
-            "parameters": {name: float(ds[name].values[i]) for name in VARIABLES},
+            "parameters": {name: float(ds[name].values[i]) for name in names},
         })
     return rows
 
 
 def summarise(plan: Plan, ds, wall_s: float, computed: int, resumed: int) -> dict:
-    from .runner import n_chunks
-
     spec = plan.spec
     flags = ds["flags"].values
     sim = ds["simulated"].values
@@ -372,14 +300,12 @@ def summarise(plan: Plan, ds, wall_s: float, computed: int, resumed: int) -> dic
         "chunks": {"n": n_chunks(spec), "size": spec.chunk_size, "lanes": spec.lanes, "computed": computed,
                    "resumed": resumed},
         "devices": devices,
-        "units": {name: var.unit for name, var in VARIABLES.items()},
+        "units": {name: variable(name).unit for name in plan.spec.variables()},
     }
 
 
-def write_summary(out, plan: Plan, ds, wall_s: float, computed: int, resumed: int) -> dict:
-    summary = summarise(plan, ds, wall_s, computed, resumed)
-    _write_json(Path(out) / SUMMARY, summary)
-    return summary
+def write_summary(out, summary: dict) -> Path:
+    return write_json(Path(out) / SUMMARY, summary)
 
 
 def format_summary(summary: dict) -> str:

@@ -1,7 +1,10 @@
-"""Run a campaign: chunks of scenarios, each a pure function of (spec, chunk index).
+"""A campaign's chunks of scenarios, each a pure function of (spec, chunk index).
 
-    from jaxsim.campaign import load_spec, run_campaign
-    result = run_campaign(load_spec("campaigns/sky_sweep.toml"), "out/sky-sweep")
+    from jaxsim.campaign import load_spec, run_chunk, resolve_chunk_size
+    arrays = run_chunk(resolve_chunk_size(load_spec()), 0)   # the first chunk's metrics
+
+The driver (jaxsim.campaign.driver.run_campaign) runs them through an executor; `InProcess`,
+here, runs them in this process, one after another.
 
 Units of work:
 
@@ -22,9 +25,9 @@ no trace is kept, so memory does not grow with the exposure). Metrics: docs/camp
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-import os
 import time
 from functools import partial
 
@@ -32,92 +35,28 @@ import numpy as np
 
 from .. import ARCSEC
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from ..params import merge
+from .layout import METRICS, auto_chunk_size, chunk_ids, n_chunks
 from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenario_inputs
 from .spec import CampaignSpec
 
 TRACK_BLOCK = 1000  # ticks of the preset-track error evaluated at once
 SEGMENT_LONGEST = 10_000  # ticks per jitted call at most (progress granularity)
 SEGMENT_SHORTEST = 500
-MIN_CHUNKS = 8  # auto chunk size: at least this many chunks (checkpoint granularity) ...
-MAX_CHUNK = 4096  # ... and at most this many scenarios per chunk
-BYTES_PER_SCENARIO = 64 * 1024  # per scenario of a chunk: ~30x the ~2 kB of XLA buffers a lane needs (measured,
-# docs/campaigns.md) plus the chunk's result arrays
-MEMORY_FRACTION = 0.25  # of the available memory a chunk may use
-DEFAULT_AVAILABLE = 2 * 1024**3  # assumed when the available memory cannot be read
-
-METRICS = {  # name -> (unit, meaning); every one a variable of the results
-    "rms": ("arcsec", "rms of the encoder error theta_ref - band encoder over the exposure (the requirement's)"),
-    "ptv": ("arcsec", "peak-to-valley of the encoder error over the exposure"),
-    "max_abs": ("arcsec", "max |encoder error| over the exposure"),
-    "mean": ("arcsec", "mean encoder error over the exposure"),
-    "instrument_rms": ("arcsec", "rms of the true instrument error theta_ref - instrument angle (support twist "
-                                 "included, unseen by the encoder)"),
-    "instrument_std": ("arcsec", "standard deviation of the instrument error over the exposure (its rms about "
-                                 "the exposure mean: what moves the image)"),
-    "instrument_ptv": ("arcsec", "peak-to-valley of the instrument error"),
-    "instrument_max_abs": ("arcsec", "max |instrument error|"),
-    "instrument_mean": ("arcsec", "mean instrument error"),
-    "track_rms": ("arcsec", "rms of the preset-track error: preset track minus true field rotation, both from the "
-                            "exposure start (pointing error, start delay; jaxsim.trajectory.commanded_minus_true_field)"),
-    "track_ptv": ("arcsec", "peak-to-valley of the preset-track error"),
-    "track_max_abs": ("arcsec", "max |preset-track error|"),
-    "sky_rms_bound": ("arcsec", "instrument_rms + track_rms: bound of the rms of the image rotation against the sky"),
-    "sky_ptv_bound": ("arcsec", "instrument_ptv + track_ptv: bound of its peak-to-valley"),
-    "peak_velocity": ("deg/s", "max |true bearing velocity| over the exposure"),
-    "peak_torque": ("N m", "max |motor torque command| over the exposure"),
-    "saturated_fraction": ("1", "fraction of the exposure's ticks with the torque command at torque_max"),
-    "min_zenith_distance": ("deg", "smallest zenith distance of the preset track (pre-roll + exposure)"),
-    "max_zenith_distance": ("deg", "largest zenith distance of the preset track"),
-}
-STATES = {
-    "simulated": "the scenario was simulated (not skipped by the zenith or altitude limit)",
-    "finite": "the simulation stayed finite",
-    "passed": f"simulated, finite, unflagged and rms <= {REQUIREMENT_RMS_ARCSEC} arcsec, "
-              f"ptv <= {REQUIREMENT_PTV_ARCSEC} arcsec",
-}
 
 
-# ------------------------------------------------------------------------------------- chunk sizes
+# ----------------------------------------------------------------------------- chunk size, segments
 
-def available_memory() -> int | None:
-    """Available physical memory in bytes (psutil, else os.sysconf), None if unknown."""
-    try:
-        import psutil
-
-        return int(psutil.virtual_memory().available)
-    except (ImportError, OSError, AttributeError):
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def auto_chunk_size(lanes: int, n: int, devices: int = 1, available: int | None = None) -> int:
-    """Scenarios per chunk: what MEMORY_FRACTION of the available memory holds, at most MAX_CHUNK and
-    ~n / MIN_CHUNKS (so an interruption loses little), rounded down to a multiple of lanes x devices
-    (one block per device: every device busy) but at least one such round, and at most what n needs."""
-    available = available_memory() if available is None else available
-    by_memory = int((available or DEFAULT_AVAILABLE) * MEMORY_FRACTION) // BYTES_PER_SCENARIO
-    size = min(by_memory, MAX_CHUNK, max(1, -(-n // MIN_CHUNKS)))
-    unit = lanes * max(1, devices)
-    if by_memory < unit:  # not even one block per device fits: fewer blocks at a time
-        unit = lanes
-    size = max(unit, size // unit * unit)
-    return min(size, -(-n // lanes) * lanes)
-
-
-def resolve_chunk_size(spec: CampaignSpec) -> CampaignSpec:
-    """The spec with a concrete chunk_size (auto when 0: from the memory and the local devices)."""
+def resolve_chunk_size(spec: CampaignSpec, devices=None) -> CampaignSpec:
+    """The spec with a concrete chunk_size (auto when 0: from the memory and the devices, by default
+    the local JAX devices)."""
     if spec.chunk_size > 0:
         return spec
-    import jax
+    if devices is None:
+        import jax
 
-    return dataclasses.replace(spec, chunk_size=auto_chunk_size(spec.lanes, spec.n, len(jax.local_devices())))
-
-
-def n_chunks(spec: CampaignSpec) -> int:
-    return -(-spec.n // spec.chunk_size)
+        devices = jax.local_devices()
+    return dataclasses.replace(spec, chunk_size=auto_chunk_size(spec.lanes, spec.n, len(devices)))
 
 
 def segments(n_pre: int, n_exp: int) -> list[tuple[int, int, bool]]:
@@ -139,13 +78,6 @@ def segments(n_pre: int, n_exp: int) -> list[tuple[int, int, bool]]:
 
 # ---------------------------------------------------------------------------------------- jitted
 
-def _merge(const: dict, varying: dict) -> dict:
-    out = dict(const)
-    for k, v in varying.items():
-        out[k] = _merge(const[k], v) if isinstance(v, dict) else v
-    return out
-
-
 def _jitted():
     """The compiled pieces (built on first use, so importing this module does not start JAX)."""
     global _JIT
@@ -160,13 +92,13 @@ def _jitted():
     @partial(jax.jit, static_argnames=("model",))
     def start(model, const, varying, pp_const, pp_var):
         def one(v, ppv):
-            return initial_carry(model, _merge(const, v), PROFILE, {**pp_const, **ppv})
+            return initial_carry(model, merge(const, v), PROFILE, {**pp_const, **ppv})
         return jax.vmap(one)(varying, pp_var)
 
     @partial(jax.jit, static_argnames=("model", "n_ticks"))
     def advance(model, const, varying, pp_const, pp_var, keys, carry, first_tick, n_ticks):
         def one(v, ppv, key, c):
-            return run_ticks(model, _merge(const, v), PROFILE, {**pp_const, **ppv}, key, c, first_tick, n_ticks,
+            return run_ticks(model, merge(const, v), PROFILE, {**pp_const, **ppv}, key, c, first_tick, n_ticks,
                              False)[0]
         return jax.vmap(one)(varying, pp_var, keys, carry)
 
@@ -200,14 +132,6 @@ _JIT = None
 
 
 # ----------------------------------------------------------------------------------------- chunks
-
-def chunk_ids(spec: CampaignSpec, chunk_index: int) -> np.ndarray:
-    if spec.chunk_size <= 0:
-        raise ValueError("chunk_size must be resolved first (resolve_chunk_size)")
-    if not 0 <= chunk_index < n_chunks(spec):
-        raise IndexError(f"chunk {chunk_index} out of range (the campaign has {n_chunks(spec)} chunks)")
-    return np.arange(chunk_index * spec.chunk_size, min(spec.n, (chunk_index + 1) * spec.chunk_size))
-
 
 def run_chunk(spec: CampaignSpec, chunk_index: int, progress=None, devices=None) -> dict[str, np.ndarray]:
     """Simulate chunk `chunk_index` of the campaign: {name: (m,) array} for its m scenarios.
@@ -350,49 +274,34 @@ def flag_reason(spec: CampaignSpec, params: dict, out: dict, i: int) -> str:
     return "; ".join(reasons)
 
 
-# -------------------------------------------------------------------------------------- campaign
+# -------------------------------------------------------------------------------------- executor
 
-@dataclasses.dataclass
-class CampaignResult:
-    out: str  # directory
-    dataset: object  # xarray.Dataset (results.nc)
-    summary: dict  # summary.json
-    computed_chunks: int
-    resumed_chunks: int
+class InProcess:
+    """The campaign driver's executor (jaxsim.campaign.driver) for this process: chunk after chunk,
+    each chunk's blocks round-robin on `devices` (default: all local JAX devices)."""
 
+    def __init__(self, devices=None):
+        self.devices = devices
 
-def run_campaign(spec: CampaignSpec, out, resume: bool = False, quiet: bool = False, log=None,
-                 workers: int | None = None, scheduler: str | None = None) -> CampaignResult:
-    """Run (or resume) `spec` into directory `out`: chunk files, then results.nc and summary.json."""
-    from tqdm import tqdm
+    @contextlib.contextmanager
+    def session(self, log):
+        yield self
 
-    from . import results
+    def resolve_chunk_size(self, spec: CampaignSpec) -> CampaignSpec:
+        return resolve_chunk_size(spec, self.devices)
 
-    if workers is not None or scheduler is not None:  # the chunks on Dask (jaxsim/campaign/distributed.py)
-        from .distributed import run_campaign_distributed
+    def where(self) -> str:
+        return ""
 
-        return run_campaign_distributed(spec, out, resume=resume, quiet=quiet, log=log, workers=workers,
-                                        scheduler=scheduler)
-    log = log or (lambda msg: None)
-    t0 = time.perf_counter()
-    plan = make_plan(spec)
-    spec, done = results.prepare_output(out, plan, resolve_chunk_size(spec), resume, log)
-    plan = dataclasses.replace(plan, spec=spec)
-    todo = [i for i in range(n_chunks(spec)) if i not in done]
-    remaining = int(sum(len(chunk_ids(spec, i)) for i in todo))
-    log(f"campaign {spec.name}: {spec.n} scenarios on {plan.config.name}, {n_chunks(spec)} chunks of "
-        f"{spec.chunk_size} ({spec.lanes} lanes per compiled call); {len(done)} chunk(s) already done")
-    bar = tqdm(total=remaining, unit="scen", desc=spec.name, disable=quiet or not remaining, smoothing=0.1,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total} scenarios [{elapsed}<{remaining}, {rate_fmt}]{postfix}")
-    try:
+    def run(self, plan, todo, progress=None, status=None):
+        """Yield (chunk index, run_chunk's arrays, wall seconds) for each chunk of `todo`, in order;
+        `progress` gets the scenarios done as they advance, `status` the chunk being run."""
         for index in todo:
-            bar.set_postfix_str(f"chunk {index + 1}/{n_chunks(spec)}")
-            c0 = time.perf_counter()
-            arrays = run_chunk(spec, index, progress=bar.update)
-            results.write_chunk(out, plan, index, arrays, wall_s=time.perf_counter() - c0)
-    finally:
-        bar.close()
-    dataset = results.assemble(out, plan)
-    summary = results.write_summary(out, plan, dataset, wall_s=time.perf_counter() - t0, computed=len(todo),
-                                    resumed=len(done))
-    return CampaignResult(str(out), dataset, summary, len(todo), len(done))
+            if status:
+                status(f"chunk {index + 1}/{n_chunks(plan.spec)}")
+            t0 = time.perf_counter()
+            arrays = run_chunk(plan.spec, index, progress=progress, devices=self.devices)
+            yield index, arrays, time.perf_counter() - t0
+
+    def summary_extra(self, summary: dict) -> dict:
+        return {}

@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 from scipy.stats import qmc
 
-from .spec import VARIABLES, CampaignSpec
+from .spec import CampaignSpec
 
 
 def _sobol(d: int, n: int, seed: int) -> np.ndarray:
@@ -39,7 +39,7 @@ def _map(axis, u: np.ndarray) -> np.ndarray:
 
 
 def sample_design(spec: CampaignSpec) -> dict[str, np.ndarray]:
-    """{variable: (n,) float64 values in the campaign file's units} for every variable of VARIABLES."""
+    """{variable: (n,) float64 values in the campaign file's units} for every variable of `spec.variables()`."""
     n = spec.n
     design = {}
     axes = spec.axes()
@@ -61,4 +61,4 @@ def sample_design(spec: CampaignSpec) -> dict[str, np.ndarray]:
     for a in axes:
         if a.kind == "fixed":
             design[a.name] = np.full(n, float(a.value))
-    return {name: np.ascontiguousarray(design[name], dtype=np.float64) for name in VARIABLES}
+    return {name: np.ascontiguousarray(design[name], dtype=np.float64) for name in spec.variables()}

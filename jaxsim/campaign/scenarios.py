@@ -13,6 +13,7 @@ How the variables enter (SI inside, docs/campaigns.md):
     friction.viscous  = Fv * viscous_scale       friction_scale.factor = friction_factor
     position_friction: coulomb_cos[k-1] = stiction_cos[k-1] = A_k cos(phi_k), *_sin[k-1] = A_k sin(phi_k)
     backlash.width    = backlash_width (arcsec -> rad), backlash.initial_contact = backlash_contact
+    EFFECT.PARAM[i]   = the path variable of that name (the effect's SI unit), over the named ones
     field profile:    dec = dec + pointing_error, ha = ha + OMEGA_EARTH (start_delay - pre_roll)
 
 The simulated (preset) track is the commanded one: computed for the mis-pointed
@@ -32,7 +33,7 @@ import numpy as np
 
 from .. import ARCSEC
 from .sampling import sample_design
-from .spec import _HARMONICS, CampaignError, CampaignSpec, spec_hash
+from .spec import HARMONICS, VARIABLES, CampaignError, CampaignSpec, spec_hash, variable
 
 FLAG_BITS = {"zenith_limit": 1, "altitude_limit": 2, "motor_saturated": 4, "non_finite": 8}
 PROFILE = "field"
@@ -71,15 +72,32 @@ def _active(spec: CampaignSpec, names, neutral: float) -> bool:
     return any(spec.axis(n).kind != "fixed" or spec.axis(n).value != neutral for n in names)
 
 
+# The named variables that switch an effect on (away from their neutral value), and that neutral value.
+_SWITCHES = {
+    "position_friction": ([f"position_friction_amplitude_{k}" for k in HARMONICS], 0.0),
+    "backlash": (["backlash_width"], 0.0),
+    "friction_scale": (["friction_factor"], 1.0),
+}
+
+
+def _named_active(spec: CampaignSpec, effect: str) -> bool:
+    names, neutral = _SWITCHES[effect]
+    return _active(spec, names, neutral)
+
+
+def path_variables(spec: CampaignSpec) -> list[str]:
+    """The effect-parameter path variables of the campaign's [space] ("EFFECT.PARAM[i]")."""
+    return [name for name in spec.variables() if name not in VARIABLES]
+
+
 def compiled_effects(spec: CampaignSpec) -> dict[str, dict]:
-    """The effects the campaign needs (each at its defaults; the varying leaves come per lane)."""
-    effects = {}
-    if _active(spec, [f"position_friction_amplitude_{k}" for k in _HARMONICS], 0.0):
-        effects["position_friction"] = {}
-    if _active(spec, ["backlash_width"], 0.0):
-        effects["backlash"] = {}
-    if _active(spec, ["friction_factor"], 1.0):
-        effects["friction_scale"] = {}
+    """The effects the campaign needs (each at its defaults; the varying leaves come per lane): those a named
+    variable switches on, in the order of _SWITCHES, then those a path variable moves off its neutral value."""
+    effects = {name: {} for name in _SWITCHES if _named_active(spec, name)}
+    for name in path_variables(spec):
+        effect = variable(name).path[0]
+        if effect not in effects and _active(spec, [name], variable(name).nominal):
+            effects[effect] = {}
     return effects
 
 
@@ -187,17 +205,31 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
                 "viscous": float(base["friction"]["viscous"]) * rows["viscous_scale"]}
     varying: dict[str, Any] = {"friction": friction, "effects": {}}
     effects = plan.model.effects
-    if "position_friction" in effects:
-        amp = np.stack([rows[f"position_friction_amplitude_{k}"] for k in _HARMONICS], axis=-1)
-        phase = np.deg2rad(np.stack([rows[f"position_friction_phase_{k}"] for k in _HARMONICS], axis=-1))
+    named = {name for name in _SWITCHES if name in effects and _named_active(spec, name)}
+    if "position_friction" in named:
+        amp = np.stack([rows[f"position_friction_amplitude_{k}"] for k in HARMONICS], axis=-1)
+        phase = np.deg2rad(np.stack([rows[f"position_friction_phase_{k}"] for k in HARMONICS], axis=-1))
         cos, sin = amp * np.cos(phase), amp * np.sin(phase)
         varying["effects"]["position_friction"] = {"coulomb_cos": cos, "coulomb_sin": sin,
                                                    "stiction_cos": cos.copy(), "stiction_sin": sin.copy()}
-    if "backlash" in effects:
+    if "backlash" in named:
         varying["effects"]["backlash"] = {"width": rows["backlash_width"] * ARCSEC,
                                           "initial_contact": rows["backlash_contact"]}
-    if "friction_scale" in effects:
+    if "friction_scale" in named:
         varying["effects"]["friction_scale"] = {"factor": rows["friction_factor"]}
+    # Path variables: the parameter (or one element of it) per lane, in the effect's own unit.
+    lanes = len(ids)
+    for name in path_variables(spec):
+        effect, param, index = variable(name).path
+        if effect not in effects:
+            continue  # held at its neutral value in the whole space: the effect is not compiled in
+        leaves = varying["effects"].setdefault(effect, {})
+        if index is None:
+            leaves[param] = rows[name]
+        else:
+            if param not in leaves:
+                leaves[param] = np.tile(np.asarray(base["effects"][effect][param], np.float64), (lanes, 1))
+            leaves[param][:, index] = rows[name]
     dec, ha = commanded_track(spec, rows)
     profile = {"dec": dec, "ha": ha}
     base_key = jax.random.PRNGKey(spec.seed)

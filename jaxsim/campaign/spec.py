@@ -26,6 +26,16 @@ A campaign file (every key optional; an empty file is the default sky sweep)::
 
 The scenario variables (`VARIABLES`) have units of their own (deg, h, arcsec, s,
 relative factors); docs/campaigns.md explains each one and how it enters the model.
+Besides them, any parameter of a registered effect (jaxsim.effects, a user's included) is a
+variable by its path, in the effect's own (SI) unit and bounds, neutral at its default::
+
+    [space]
+    "friction_asymmetry.coulomb" = { min = 0.0, max = 0.1 }
+    "encoder_error.cos[1]" = 1e-6          # element 1 (k = 2) of an array parameter
+
+    [space.mesh_ripple]                    # or as a table per effect
+    "amplitude[0]" = { min = 0.0, max = 20.0 }
+
 Every error names the file and the key (`space.dec.min`, `exposure`, ...).
 """
 
@@ -35,6 +45,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -53,9 +64,11 @@ class Variable:
     lower: float  # allowed range, inclusive
     upper: float
     meaning: str
+    sets: tuple[str, ...] = ()  # effect parameters it sets ("backlash.width"; a path variable on them conflicts)
+    path: tuple[str, str, int | None] | None = None  # a path variable: (effect, parameter, element or None)
 
 
-_HARMONICS = (1, 2, 3, 4)  # position_friction carries harmonics k = 1..4 (jaxsim/effects/position_friction.py)
+HARMONICS = (1, 2, 3, 4)  # position_friction carries harmonics k = 1..4 (jaxsim/effects/position_friction.py)
 
 # The scenario space. Order matters only for the columns of the Sobol design (it is fixed here, so
 # the design does not depend on the order of the keys in a file).
@@ -67,17 +80,20 @@ VARIABLES: dict[str, Variable] = {
     "viscous_scale": Variable("1", 1.0, 0.0, 100.0, "factor on the viscous coefficient Fv"),
     "friction_factor": Variable("1", 1.0, 0.0, 100.0,
                                 "friction-simulator factor on Fc, Fs and Fv together (effect friction_scale; "
-                                "the seed's test stand went up to 4x)"),
+                                "the seed's test stand went up to 4x)", ("friction_scale.factor",)),
     **{f"position_friction_amplitude_{k}": Variable(
         "1", 0.0, 0.0, 0.99, f"relative amplitude A_{k} of the k = {k} harmonic of Fc and Fs in bearing angle: "
-                             f"levels x (1 + sum_k A_k cos(k theta - phi_k)) (effect position_friction)")
-       for k in _HARMONICS},
-    **{f"position_friction_phase_{k}": Variable("deg", 0.0, -720.0, 720.0, f"phase phi_{k} of that harmonic")
-       for k in _HARMONICS},
+                             f"levels x (1 + sum_k A_k cos(k theta - phi_k)) (effect position_friction)",
+        tuple(f"position_friction.{p}" for p in ("coulomb_cos", "coulomb_sin", "stiction_cos", "stiction_sin")))
+       for k in HARMONICS},
+    **{f"position_friction_phase_{k}": Variable("deg", 0.0, -720.0, 720.0, f"phase phi_{k} of that harmonic",
+                                                tuple(f"position_friction.{p}" for p in
+                                                      ("coulomb_cos", "coulomb_sin", "stiction_cos", "stiction_sin")))
+       for k in HARMONICS},
     "backlash_width": Variable("arcsec", 0.0, 0.0, 3600.0, "free play of the pinion/gear mesh at the bearing "
-                                                           "(effect backlash)"),
+                                                           "(effect backlash)", ("backlash.width",)),
     "backlash_contact": Variable("1", 0.0, -1.0, 1.0, "where in the gap the run starts: -1 negative flank, "
-                                                      "0 centred, +1 positive flank"),
+                                                      "0 centred, +1 positive flank", ("backlash.initial_contact",)),
     "pointing_error": Variable("arcsec", 0.0, -3600.0, 3600.0, "declination error of the preset track "
                                                                "(seed eq. 22)"),
     "start_delay": Variable("s", 0.0, -600.0, 600.0, "time offset of the preset track (seed eq. 23, as "
@@ -100,6 +116,52 @@ DEFAULT_SPACE: dict[str, Any] = {
     "pointing_error": {"min": -1.0, "max": 1.0},
     "start_delay": {"min": 0.0, "max": 1.0},
 }
+
+_PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
+
+
+def path_variable(name: str) -> Variable | str:
+    """The Variable of an effect-parameter path ("EFFECT.PARAM" or "EFFECT.PARAM[i]"), or a message saying
+    why `name` is not one."""
+    from ..effects import REGISTRY
+
+    m = _PATH.match(name)
+    if not m:
+        return "not a known variable nor an effect parameter path EFFECT.PARAM or EFFECT.PARAM[i]"
+    effect, param, index = m.group(1), m.group(2), m.group(3)
+    if effect not in REGISTRY:
+        return f"no effect '{effect}' (registered: {', '.join(sorted(REGISTRY))})"
+    spec = REGISTRY[effect].parameters.get(param)
+    if spec is None:
+        return f"effect '{effect}' has no parameter '{param}' (it has: {', '.join(REGISTRY[effect].parameters)})"
+    default = spec.default
+    if isinstance(default, tuple):
+        if index is None:
+            return (f"{effect}.{param} is an array of {len(default)}: name one element, "
+                    f"{effect}.{param}[0] .. [{len(default) - 1}]")
+        i = int(index)
+        if i >= len(default):
+            return f"{effect}.{param} has {len(default)} elements (index 0 .. {len(default) - 1}), got [{i}]"
+        nominal = float(default[i])
+    else:
+        if index is not None:
+            return f"{effect}.{param} is a number, not an array"
+        i = None
+        nominal = float(default)
+    lo, hi = spec.bounds
+    return Variable(spec.unit, nominal, lo, hi, f"{spec.meaning} (effect {effect})", (f"{effect}.{param}",),
+                    (effect, param, i))
+
+
+def variable(name: str) -> Variable:
+    """The Variable of a named scenario variable or of an effect-parameter path."""
+    if name in VARIABLES:
+        return VARIABLES[name]
+    var = path_variable(name)
+    if isinstance(var, str):
+        raise KeyError(f"unknown scenario variable '{name}': {var}")
+    return var
+
 
 DEFAULT_NAME = "sky-sweep"
 DEFAULT_DESCRIPTION = ("the default sky sweep: declination x hour angle x friction draws (Sobol) on the micado "
@@ -183,11 +245,16 @@ class CampaignSpec:
         for a in self.space:
             if a.name == name:
                 return a
-        return Axis(name, value=VARIABLES[name].nominal)
+        return Axis(name, value=variable(name).nominal)
+
+    def variables(self) -> list[str]:
+        """The campaign's variables: every one of VARIABLES, in that order, then the effect-parameter paths
+        of [space] in sorted order (appended: a design without them keeps its columns)."""
+        return list(VARIABLES) + sorted(a.name for a in self.space if a.name not in VARIABLES)
 
     def axes(self) -> list[Axis]:
-        """One axis per variable of VARIABLES, in that order (the unlisted ones fixed at nominal)."""
-        return [self.axis(name) for name in VARIABLES]
+        """One axis per variable of `variables()`, in that order (the unlisted ones fixed at nominal)."""
+        return [self.axis(name) for name in self.variables()]
 
     def grid_axes(self) -> list[Axis]:
         return [a for a in self.axes() if a.kind in ("grid", "values")] if self.sampling == "grid" else []
@@ -243,7 +310,7 @@ def _choice(origin, key, value, allowed):
 
 def _axis(origin: str, name: str, raw: Any, sampling: str) -> Axis:
     key = f"space.{name}"
-    var = VARIABLES[name]
+    var = variable(name)
 
     def bounded(k, x):
         if not var.lower <= x <= var.upper:
@@ -280,6 +347,40 @@ def _axis(origin: str, name: str, raw: Any, sampling: str) -> Axis:
         if points < 2:
             raise CampaignError(f"{_where(origin, key + '.points')} must be >= 2, got {points}")
     return Axis(name, min=lo, max=hi, points=points)
+
+
+_AXIS_KEYS = {"min", "max", "points", "values"}
+
+
+def _flatten_space(space: dict) -> dict:
+    """[space.EFFECT] tables read as "EFFECT.PARAM" keys (a table without axis keys is a table of variables)."""
+    out = {}
+    for name, raw in space.items():
+        if isinstance(raw, dict) and name not in VARIABLES and raw and not (set(raw) & _AXIS_KEYS):
+            for sub, value in raw.items():
+                out[f"{name}.{sub}"] = value
+        else:
+            out[name] = raw
+    return out
+
+
+def _check_conflicts(origin: str, space: dict) -> None:
+    """Two variables of [space] that set the same effect parameter element are refused."""
+    claimed: dict[tuple, str] = {}
+    for name in space:
+        var = variable(name)
+        if var.path is not None:
+            effect, param, index = var.path
+            targets = [(f"{effect}.{param}", index)]
+        else:
+            targets = [(t, None) for t in var.sets]
+        for target, index in targets:
+            for (other_target, other_index), other in claimed.items():
+                if other_target == target and (index is None or other_index is None or index == other_index) \
+                        and other != name and not (name in VARIABLES and other in VARIABLES):
+                    raise CampaignError(f"{_where(origin, 'space.' + name)}: sets {target} as "
+                                        f"space.{other} does; give one of them")
+            claimed[(target, index)] = name
 
 
 def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = None) -> CampaignSpec:
@@ -319,11 +420,15 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
             raise CampaignError(f"{_where(origin, 'space')} must be a table of scenario variables")
     else:
         space = DEFAULT_SPACE
-    bad = sorted(set(space) - set(VARIABLES))
-    if bad:
-        raise CampaignError(f"{_where(origin, 'space.' + bad[0])}: unknown scenario variable "
-                            f"(known: {', '.join(VARIABLES)})")
-    kw["space"] = tuple(_axis(origin, name, space[name], kw["sampling"]) for name in VARIABLES if name in space)
+    space = _flatten_space(space)
+    for name in sorted(set(space) - set(VARIABLES)):
+        var = path_variable(name)
+        if isinstance(var, str):
+            raise CampaignError(f"{_where(origin, 'space.' + name)}: unknown scenario variable: {var} "
+                                f"(known: {', '.join(VARIABLES)})")
+    _check_conflicts(origin, space)
+    names = list(VARIABLES) + sorted(n for n in space if n not in VARIABLES)
+    kw["space"] = tuple(_axis(origin, name, space[name], kw["sampling"]) for name in names if name in space)
     return check_spec(dataclasses.replace(d, **kw), origin, n_given="n" in data, draws_given="draws" in data)
 
 
@@ -348,7 +453,7 @@ def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = Tru
     if not spec.zenith_limit < spec.max_zenith_distance <= 90:
         raise CampaignError(f"{_where(origin, 'max_zenith_distance')} must lie in (zenith_limit, 90] deg, "
                             f"got {spec.max_zenith_distance}")
-    amplitude = sum(spec.axis(f"position_friction_amplitude_{k}").extremes()[1] for k in _HARMONICS)
+    amplitude = sum(spec.axis(f"position_friction_amplitude_{k}").extremes()[1] for k in HARMONICS)
     if amplitude >= 1:
         raise CampaignError(f"{_where(origin, 'space.position_friction_amplitude_1')}: the amplitudes A_1..A_4 "
                             f"may reach {amplitude:g} together; their sum must stay < 1 (friction levels > 0)")

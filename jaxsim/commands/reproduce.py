@@ -61,7 +61,7 @@ def run(args) -> int:
 def write_markdown(path: Path, results) -> None:
     import os
 
-    from jaxsim.measurement import _atomic_write
+    from jaxsim.files import atomic_write_text as _atomic_write
 
     def fmt(x):
         return x if isinstance(x, str) else f"{x:.4g}"

@@ -42,7 +42,7 @@ def run(args) -> int:
     import numpy as np
 
     from jaxsim.cli import UserError
-    from jaxsim.measurement import _atomic_write
+    from jaxsim.files import atomic_write_text as _atomic_write
     from jaxsim.profiles import PROFILES, evaluate, profile_params
     from jaxsim.trajectory import OMEGA_EARTH, altitude, parallactic_angle, refraction
 

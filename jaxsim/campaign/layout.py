@@ -1,0 +1,111 @@
+"""A campaign's layout: its directory's file names, its variables, how it is cut into chunks.
+
+    DIR/campaign.json          MANIFEST: the spec, its hash, the chunk layout (written first)
+    DIR/chunks/chunk_00042.nc  chunk_path(DIR, 42): one finished chunk, NetCDF
+    DIR/results.nc             RESULTS: every scenario, METRICS and STATES as variables
+    DIR/summary.json           SUMMARY
+
+Chunk c holds scenarios c*chunk_size ... (chunk_ids); the automatic chunk size comes from the
+available memory (auto_chunk_size). This module imports nothing of the campaign package (a spec
+here is anything with `n` and `chunk_size`), so every other module of it can import this one.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+
+MANIFEST = "campaign.json"
+CHUNKS = "chunks"
+RESULTS = "results.nc"
+SUMMARY = "summary.json"
+FORMAT = "derot-campaign"
+FORMAT_VERSION = 1
+ENGINE = "netcdf4"
+
+MIN_CHUNKS = 8  # auto chunk size: at least this many chunks (checkpoint granularity) ...
+MAX_CHUNK = 4096  # ... and at most this many scenarios per chunk
+BYTES_PER_SCENARIO = 64 * 1024  # per scenario of a chunk: ~30x the ~2 kB of XLA buffers a lane needs (measured,
+# docs/campaigns.md) plus the chunk's result arrays
+MEMORY_FRACTION = 0.25  # of the available memory a chunk may use
+DEFAULT_AVAILABLE = 2 * 1024**3  # assumed when the available memory cannot be read
+
+METRICS = {  # name -> (unit, meaning); every one a variable of the results
+    "rms": ("arcsec", "rms of the encoder error theta_ref - band encoder over the exposure (the requirement's)"),
+    "ptv": ("arcsec", "peak-to-valley of the encoder error over the exposure"),
+    "max_abs": ("arcsec", "max |encoder error| over the exposure"),
+    "mean": ("arcsec", "mean encoder error over the exposure"),
+    "instrument_rms": ("arcsec", "rms of the true instrument error theta_ref - instrument angle (support twist "
+                                 "included, unseen by the encoder)"),
+    "instrument_std": ("arcsec", "standard deviation of the instrument error over the exposure (its rms about "
+                                 "the exposure mean: what moves the image)"),
+    "instrument_ptv": ("arcsec", "peak-to-valley of the instrument error"),
+    "instrument_max_abs": ("arcsec", "max |instrument error|"),
+    "instrument_mean": ("arcsec", "mean instrument error"),
+    "track_rms": ("arcsec", "rms of the preset-track error: preset track minus true field rotation, both from the "
+                            "exposure start (pointing error, start delay; jaxsim.trajectory.commanded_minus_true_field)"),
+    "track_ptv": ("arcsec", "peak-to-valley of the preset-track error"),
+    "track_max_abs": ("arcsec", "max |preset-track error|"),
+    "sky_rms_bound": ("arcsec", "instrument_rms + track_rms: bound of the rms of the image rotation against the sky"),
+    "sky_ptv_bound": ("arcsec", "instrument_ptv + track_ptv: bound of its peak-to-valley"),
+    "peak_velocity": ("deg/s", "max |true bearing velocity| over the exposure"),
+    "peak_torque": ("N m", "max |motor torque command| over the exposure"),
+    "saturated_fraction": ("1", "fraction of the exposure's ticks with the torque command at torque_max"),
+    "min_zenith_distance": ("deg", "smallest zenith distance of the preset track (pre-roll + exposure)"),
+    "max_zenith_distance": ("deg", "largest zenith distance of the preset track"),
+}
+STATES = {
+    "simulated": "the scenario was simulated (not skipped by the zenith or altitude limit)",
+    "finite": "the simulation stayed finite",
+    "passed": f"simulated, finite, unflagged and rms <= {REQUIREMENT_RMS_ARCSEC} arcsec, "
+              f"ptv <= {REQUIREMENT_PTV_ARCSEC} arcsec",
+}
+
+
+def chunk_path(out, index: int) -> Path:
+    return Path(out) / CHUNKS / f"chunk_{index:05d}.nc"
+
+
+def n_chunks(spec) -> int:
+    return -(-spec.n // spec.chunk_size)
+
+
+def chunk_ids(spec, chunk_index: int) -> np.ndarray:
+    """The scenario numbers of chunk `chunk_index` (the spec's chunk_size resolved)."""
+    if spec.chunk_size <= 0:
+        raise ValueError("chunk_size must be resolved first (resolve_chunk_size)")
+    if not 0 <= chunk_index < n_chunks(spec):
+        raise IndexError(f"chunk {chunk_index} out of range (the campaign has {n_chunks(spec)} chunks)")
+    return np.arange(chunk_index * spec.chunk_size, min(spec.n, (chunk_index + 1) * spec.chunk_size))
+
+
+def available_memory() -> int | None:
+    """Available physical memory in bytes (psutil, else os.sysconf), None if unknown."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except (ImportError, OSError, AttributeError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def auto_chunk_size(lanes: int, n: int, devices: int = 1, available: int | None = None) -> int:
+    """Scenarios per chunk: what MEMORY_FRACTION of the available memory holds, at most MAX_CHUNK and
+    ~n / MIN_CHUNKS (so an interruption loses little), rounded down to a multiple of lanes x devices
+    (one block per device: every device busy) but at least one such round, and at most what n needs."""
+    available = available_memory() if available is None else available
+    by_memory = int((available or DEFAULT_AVAILABLE) * MEMORY_FRACTION) // BYTES_PER_SCENARIO
+    size = min(by_memory, MAX_CHUNK, max(1, -(-n // MIN_CHUNKS)))
+    unit = lanes * max(1, devices)
+    if by_memory < unit:  # not even one block per device fits: fewer blocks at a time
+        unit = lanes
+    size = max(unit, size // unit * unit)
+    return min(size, -(-n // lanes) * lanes)

@@ -3,11 +3,11 @@
 Why processes and not the host devices of one process (XLA_FLAGS
 --xla_force_host_platform_device_count): XLA's CPU runtime runs each device's kernels on a
 thread pool shared by the devices, sized to the cores, and spreads a kernel's work over it,
-so two devices' loops hop between the cores and wait on each other. Measured on this 2-core
-machine, derot bench's tick at 5 000 scenarios per core: one process pinned to one core 155
-ns per scenario-step; the same unpinned 176 ns (its work spread over both cores); two host
-devices of one process 189 ns per device; two pinned processes side by side 156 ns each,
-1.29e7 scenario-steps/s together against 1.05e7 for the two devices.
+so two devices' loops hop between the cores and wait on each other. A process pinned to one
+core runs derot bench's tick faster than the same process unpinned (its work spread over the
+cores) or than a host device of a two-device process, and pinned processes side by side each
+keep that speed, so one pinned process per core gives the most scenario-steps/s together
+(figures: docs/model.md, "Two cores").
 
 Each worker is started with `spawn` (JAX in a forked child can deadlock) while the starting
 thread's CPU affinity is set to the worker's core, so the worker and every thread it ever

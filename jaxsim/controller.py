@@ -23,6 +23,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from .friction import BristleStep
+from .params import as_params
 from .plant import Measurement, Reference
 
 
@@ -35,7 +36,7 @@ class ControllerState(NamedTuple):
 
 
 def initial_controller_state(params: dict, ref: Reference) -> ControllerState:
-    zero = jnp.zeros((), jnp.result_type(params["controller"]["velocity_gain"]))
+    zero = jnp.zeros((), as_params(params).dtype)
     return ControllerState(zero, zero, zero, jnp.asarray(ref.omega, zero.dtype), zero)
 
 
@@ -45,7 +46,7 @@ def controller_step(model, params: dict, cstate: ControllerState, meas: Measurem
 
     `tau_extra` (N m at the motor shaft) is an external compensation torque added to the
     torque command before saturation (None: none) — the action of a learned compensator (envs/)."""
-    c = params["controller"]
+    c, derived = params["controller"], params["derived"]
     T = model.dt
     e = meas.position_error
     # Motor-encoder velocity, bearing-referred: the backward difference of N theta_ref
@@ -54,10 +55,11 @@ def controller_step(model, params: dict, cstate: ControllerState, meas: Measurem
     omega_cmd = (c["velocity_feedforward"] * ref.omega + c["position_gain"] * e
                  + c["position_integral_gain"] * cstate.integral_position)
     ev = omega_cmd - omega_meas
-    torque = c["velocity_gain"] * ev + cstate.integral_velocity + c["torque_feedforward"] * c["feedforward_inertia"] * ref.alpha
+    inertia = derived.feedforward_inertia
+    torque = c["velocity_gain"] * ev + cstate.integral_velocity + c["torque_feedforward"] * inertia * ref.alpha
     z_hat = cstate.z_hat
     if model.compensation == "lugre":
-        bristle = BristleStep(params["compensator"], cstate.z_hat, ref.omega, T)
+        bristle = BristleStep(derived.compensator, cstate.z_hat, ref.omega, T)
         torque = torque + bristle.mean_torque(ref.omega)
         z_hat = bristle.next_z(ref.omega)
     if tau_extra is not None:

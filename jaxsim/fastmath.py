@@ -1,10 +1,10 @@
 """Arithmetic for the hot path that XLA on CPU handles badly on its own.
 
 - `sincos`, `log_positive`: sin and cos together, and log, as arithmetic XLA vectorises. XLA on
-  CPU evaluates float64 sin and cos as scalar library calls: 11 ns per element for the pair on
-  this machine (2-core AMD EPYC, AVX-512, in a lax.scan), against 1.4 ns for `sincos`; log 3.9
-  ns against 1.7. The hot path needs them for the harmonics of the bearing angle (position-
-  dependent friction, encoder error) and the Stribeck power.
+  CPU evaluates float64 sin, cos and log as scalar library calls, one element at a time, which
+  cost several times this arithmetic over a batch of scenarios (figures: docs/model.md, "Why the
+  hot path looks the way it does"). The hot path needs them for the harmonics of the bearing
+  angle (position-dependent friction, encoder error) and the Stribeck power.
 - `stored`, `runtime_one`: a value computed once and stored, where XLA's fusion would recompute
   it in each of its consumers (see `stored`).
 
@@ -64,14 +64,15 @@ _SPLIT = {jnp.dtype(jnp.float64): (jnp.int64, 0x3FE6A09E667F3BCD, 52),
 
 @jax.custom_jvp
 def log_positive(x):
-    """ln x for x > 0 (finite, normal), elementwise: 1.7 ns against jnp.log's 3.9 ns per element on
-    this machine (XLA's float64 log is a scalar call on CPU). x = m 2^e with m in [1/sqrt 2, sqrt 2)
-    taken from the bits of x (four integer operations, where jnp.frexp handles zero, subnormals and
-    infinities in some twenty, which XLA then copies into each consumer of m and e), ln m = 2 atanh(s),
-    s = (m - 1)/(m + 1), |s| <= 0.172, by its series to s^21 (truncation < 1e-18). Error <= 2.3e-16
-    absolute or 4e-16 relative against numpy (tests/test_fastmath.py). For subnormal x it returns
-    about -708 (above the true value; exp of it is 0 to float64 anyway); for x <= 0 it is meaningless:
-    callers select those lanes away (friction._safe_abs_pow)."""
+    """ln x for x > 0 (finite, normal), elementwise, as arithmetic XLA vectorises (its float64 log,
+    jnp.log, is a scalar library call per element on CPU; docs/model.md). x = m 2^e with m in
+    [1/sqrt 2, sqrt 2) taken from the bits of x (four integer operations, where jnp.frexp handles
+    zero, subnormals and infinities in some twenty, which XLA then copies into each consumer of m
+    and e), ln m = 2 atanh(s), s = (m - 1)/(m + 1), |s| <= 0.172, by its series to s^21
+    (truncation < 1e-18). Error <= 2.3e-16 absolute or 4e-16 relative against numpy
+    (tests/test_fastmath.py). For subnormal x it returns about -708 (above the true value; exp of
+    it is 0 to float64 anyway); for x <= 0 it is meaningless: callers select those lanes away
+    (friction._safe_abs_pow)."""
     x = jnp.asarray(x)
     itype, split, shift = _SPLIT[x.dtype]
     ix = jax.lax.bitcast_convert_type(x, itype) - split
@@ -107,11 +108,11 @@ def stored(x, one):
     XLA on CPU copies cheap elementwise producers (add, multiply, select, sin, cos, ...) into every
     consumer kernel and only stores the results of operations it counts as expensive (division,
     transcendentals), so a value used in many places is recomputed in each of them: in the
-    closed-loop tick, the interpolated references of the substeps (derot bench's tick: 480
-    operations where the program has 30), b.dp and the bristle relaxation x. A division by `one`
-    (`runtime_one`: a 1.0 XLA cannot fold) is such an operation, and exact. This leans on XLA's
-    fusion heuristics and rewrites (checked by tests/test_fastmath.py on the compiled tick);
-    jax.lax.optimization_barrier would say it directly but does not survive XLA's CPU pipeline.
-    With `one` a compile-time constant XLA folds the division away (x itself, nothing stored); on
-    other devices it is a division by 1.0; `one=None` leaves x as it is."""
+    closed-loop tick, the interpolated references of the substeps (copied into every fused kernel
+    that reads them; docs/model.md counts the operations), b.dp and the bristle relaxation x. A
+    division by `one` (`runtime_one`: a 1.0 XLA cannot fold) is such an operation, and exact.
+    This leans on XLA's fusion heuristics and rewrites (checked by tests/test_fastmath.py on the
+    compiled tick); jax.lax.optimization_barrier would say it directly but does not survive XLA's
+    CPU pipeline. With `one` a compile-time constant XLA folds the division away (x itself,
+    nothing stored); on other devices it is a division by 1.0; `one=None` leaves x as it is."""
     return x if one is None else x / one

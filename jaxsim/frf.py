@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .friction import stribeck_level
+from .params import as_params
 from .plant import PlantState, Reference, make_integrator, plant_substep
 
 
@@ -63,7 +64,7 @@ def steady_state(model, params: dict, omega0: float) -> tuple[PlantState, float]
     dq = dq - r * (r @ M @ dq) / (r @ M @ r)  # no rigid offset
     fr = params["friction"]
     z = float(np.sign(omega0) * stribeck_level(fr, jnp.asarray(omega0)) / fr["bristle_stiffness"])
-    dtype = jnp.result_type(params["load"]["inertia"])
+    dtype = as_params(params).dtype
     state = PlantState(dq=jnp.asarray(dq, dtype), dp=jnp.zeros(len(dq), dtype), z=jnp.asarray(z, dtype),
                        tau=jnp.asarray(tau_m, dtype))
     return state, tau_m

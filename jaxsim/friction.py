@@ -25,11 +25,10 @@ def _safe_abs_pow(x, exponent):
     """|x|**exponent with finite gradients at x = 0 (for any exponent > 0).
 
     As exp(exponent log|x|) with the vectorised `fastmath.log_positive`: XLA on CPU evaluates
-    pow and the float64 log as scalar libm calls per element (derot bench: pow was ~15 % of a
-    tick; log 3.9 ns against 1.7 and exp's 1.2 per element), and a lax.cond
-    on exponent == 1 inside the time loop costs more than it saves (XLA runs each cond as
-    a separate, unfused computation: ~7 us per call for 256 scenarios, measured with
-    jax.profiler). Relative rounding ~1e-16 against pow."""
+    pow and the float64 log as scalar libm calls per element, where exp is vectorised, and a
+    lax.cond on exponent == 1 inside the time loop costs more than it saves (XLA runs each cond
+    as a separate, unfused computation, with a fixed cost per call; figures: docs/model.md).
+    Relative rounding ~1e-16 against pow."""
     ax = jnp.abs(x)
     positive = ax > 0
     return jnp.where(positive, jnp.exp(exponent * log_positive(jnp.where(positive, ax, 1.0))), 0.0)
@@ -53,18 +52,18 @@ def microdamping(levels: dict, v):
     return levels["bristle_damping"] * jnp.exp(-jnp.square(v * (1.0 / levels["microdamping_velocity"])))
 
 
-def _phi(x):
+def phi(x):
     """(1 - exp(-x)) / x, -> 1 as x -> 0 (exact bristle update weight)."""
     small = x < 1e-6
     xs = jnp.where(small, 1.0, x)
     return jnp.where(small, 1.0 - 0.5 * x + x * x / 6.0, -jnp.expm1(-xs) / xs)
 
 
-def _phi_psi_em1(x, xp=jnp):
-    """(_phi(x), _psi(x), expm1(-x)) from one expm1 and one division (1/x): expm1 is the costliest
+def phi_psi_em1(x, xp=jnp):
+    """(phi(x), _psi(x), expm1(-x)) from one expm1 and one division (1/x): expm1 is the costliest
     operation of the substep on CPU, and a float64 division costs several multiplications there.
-    phi = -expm1(-x)/x (as _phi, to an ulp) and psi = (1 - phi)/x = (x - 1 + exp(-x))/x^2 (to the
-    rounding of 1 - phi: ~2e-13 relative just above x = 1e-3, as the former (1 + expm1(-x)/x)/x),
+    phi = -expm1(-x)/x (as phi, to an ulp) and psi = (1 - phi)/x = (x - 1 + exp(-x))/x^2 (to the
+    rounding of 1 - phi: ~2e-13 relative just above x = 1e-3, as for (1 + expm1(-x)/x)/x),
     their series below the thresholds; at x = inf (no dry friction) phi = psi = 0. `xp`: jax.numpy,
     or numpy for jaxsim.numpy_reference (the same operations in both)."""
     em1 = xp.expm1(-x)
@@ -97,7 +96,7 @@ class BristleStep:
         # x feeds phi, psi and E and through them every term below: stored once (`one`: a runtime 1.0,
         # fastmath.stored; None: left to XLA).
         x = stored(a * h, one)
-        self.phi, psi, em1 = _phi_psi_em1(x)
+        self.phi, psi, em1 = phi_psi_em1(x)
         self.E = 1.0 + em1  # exp(-x) from the same expm1 (absolute error ~1e-16: it multiplies z)
         self.h, self.one = h, one
         self.levels, self.g, self.sigma1 = levels, g, sigma1

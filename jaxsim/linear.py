@@ -18,7 +18,7 @@ import numpy as np
 from .mechanics import build_mechanics
 
 
-def _mechanics_numpy(model, params, friction: str):
+def mechanics_numpy(model, params, friction: str):
     mech = build_mechanics(model.structure, params)
     M, D, K = (np.asarray(x, dtype=float) for x in (mech.M, mech.D, mech.K))
     b = np.asarray(mech.b, dtype=float)
@@ -35,7 +35,7 @@ def _mechanics_numpy(model, params, friction: str):
 
 def eigenfrequencies(model, params, friction: str = "sliding") -> np.ndarray:
     """Damped rotational eigenfrequencies in Hz (oscillatory modes only), ascending."""
-    _, M, D, K, _ = _mechanics_numpy(model, params, friction)
+    _, M, D, K, _ = mechanics_numpy(model, params, friction)
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ D]])
@@ -46,7 +46,7 @@ def eigenfrequencies(model, params, friction: str = "sliding") -> np.ndarray:
 
 def undamped_eigenfrequencies(model, params, friction: str = "sliding") -> np.ndarray:
     """sqrt(eig(M^-1 K)) / 2 pi in Hz, non-zero ones, ascending (ignores damping)."""
-    _, M, _, K, _ = _mechanics_numpy(model, params, friction)
+    _, M, _, K, _ = mechanics_numpy(model, params, friction)
     w2 = np.linalg.eigvals(np.linalg.solve(M, K)).real
     return np.sort(np.sqrt(w2[w2 > 1e-9])) / (2 * np.pi)
 
@@ -54,7 +54,7 @@ def undamped_eigenfrequencies(model, params, friction: str = "sliding") -> np.nd
 def linear_plant(model, params, friction: str = "sliding") -> control.StateSpace:
     """Continuous state space: input bearing-referred torque N*tau_m (N m, through the
     motor's first-order torque lag), outputs [band-encoder angle, motor angle / N] (rad)."""
-    mech, M, D, K, b = _mechanics_numpy(model, params, friction)
+    mech, M, D, K, b = mechanics_numpy(model, params, friction)
     n = M.shape[0]
     N = float(mech.ratio)
     B = np.asarray(mech.B, dtype=float) / N  # per N m of bearing-referred torque

@@ -54,10 +54,9 @@ def matvec(A, x):
     """A @ x for the small (n <= 4) matrices of the drive train, as the sum of the n columns
     A[:, j] times the components x[j]: elementwise operations on (..., n) arrays that XLA fuses
     with their neighbours. A dot is a separate kernel per product, jnp.sum over the minor axis a
-    reduction kernel that cannot fuse into its consumers (~18 per micado tick), and stacking n
-    row sums (jnp.stack(axis=-1), the previous form) became (n, lanes) arrays, a concatenate and
-    a transpose inside the substep's fusions (derot bench's tick, one pinned core, A/B in one
-    process: 231 -> 168 ns per scenario-step with this form)."""
+    reduction kernel that cannot fuse into its consumers (one per product, many per tick), and
+    stacking n row sums (jnp.stack(axis=-1)) becomes (n, lanes) arrays, a concatenate and a
+    transpose inside the substep's fusions (the gain: docs/model.md)."""
     n = x.shape[-1]
     return _sum([A[..., :, j] * x[..., j:j + 1] for j in range(n)])
 

@@ -2,9 +2,9 @@
 
     model, params = make_model(load_config("test_stand"), effects={"backlash": {"width": 9.7e-5}})
 
-`params` is a nested dict of arrays: the configuration's sections (SI values), the
-derived controller feed-forward inertia, a copy of the nominal friction for the
-model-based compensator, and one dict per added effect. Any leaf may carry a
+`params` is a `jaxsim.params.Params`: the configuration's sections (SI values), one dict
+per added effect, and apart from both the derived values (the controller's feed-forward
+inertia, the nominal friction of the model-based compensator). Any leaf may carry a
 leading batch axis (campaigns vmap over it). Structure — which bodies exist,
 which effects are compiled in, the controller period and substeps, noise on or
 off — is static.
@@ -21,6 +21,7 @@ import jax.numpy as jnp
 from .config import Config
 from .effects.parameters import EffectError, effect_params
 from .mechanics import Structure, bearing_referred_inertia
+from .params import Derived, Params
 
 COMPENSATIONS = ("none", "lugre")
 
@@ -37,7 +38,7 @@ class Model(NamedTuple):
 
 
 def make_model(config: Config, effects: dict[str, dict] | None = None, compensation: str = "none",
-               noise: bool = True, substeps: int | None = None) -> tuple[Model, dict]:
+               noise: bool = True, substeps: int | None = None) -> tuple[Model, Params]:
     """Static model and parameter pytree from a validated configuration.
 
     `effects` maps effect name -> parameter overrides; it is merged over the
@@ -51,18 +52,16 @@ def make_model(config: Config, effects: dict[str, dict] | None = None, compensat
     if compensation not in COMPENSATIONS:
         raise ValueError(f"compensation must be one of {COMPENSATIONS}, got {compensation!r}")
     structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))
-    params = {section: {k: jnp.asarray(e.value) for k, e in entries.items()}
-              for section, entries in config.sections.items()}
-    controller = dict(params["controller"])
-    controller["feedforward_inertia"] = bearing_referred_inertia(structure, params)
-    params["controller"] = controller
-    params["compensator"] = dict(params["friction"])  # nominal model, unchanged by perturbations
+    sections = {section: {k: jnp.asarray(e.value) for k, e in entries.items()}
+                for section, entries in config.sections.items()}
+    derived = Derived(feedforward_inertia=bearing_referred_inertia(structure, sections),
+                      compensator=dict(sections["friction"]))  # nominal model, unchanged by perturbations
     # The configuration's [effects.*] tables first; `effects` adds effects and overrides their parameters.
     merged = {name: dict(ov) for name, ov in getattr(config, "effect_overrides", dict)().items()}
     for name, ov in (effects or {}).items():
         merged.setdefault(name, {}).update(ov or {})
     effects = merged
-    params["effects"] = {name: effect_params(name, ov, structure) for name, ov in effects.items()}
+    params = Params(sections, {name: effect_params(name, ov, structure) for name, ov in effects.items()}, derived)
     model = Model(
         name=config.name,
         axis=config.axis,
@@ -76,7 +75,7 @@ def make_model(config: Config, effects: dict[str, dict] | None = None, compensat
     return model, params
 
 
-def cast_params(params: dict, dtype) -> dict:
+def cast_params(params: Params, dtype) -> Params:
     """The same parameter tree in another float dtype (float32 runs)."""
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), params)
 

@@ -19,7 +19,7 @@ Scope: the base model (no effects; `model.effects` must be empty), profiles with
 closed-form derivative (constant, sine-velocity, reversal, chirp), parameters
 shared by the batch (profile parameters may vary per scenario). The drive-train
 matrices come from `jaxsim.mechanics.build_mechanics` (set-up, not the step); the vectorised
-form takes the bristle weights phi, psi and expm1(-x) from `jaxsim.friction._phi_psi_em1`
+form takes the bristle weights phi, psi and expm1(-x) from `jaxsim.friction.phi_psi_em1`
 with numpy as its array module (one formula with its series thresholds, not two copies; the
 scalar loop writes them out in `math`).
 Noise: pass the standard normals (`noise`, shape (n_ticks, B, 2)) to reproduce a
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .friction import _phi_psi_em1  # the bristle weights: the same operations as the JAX step, in numpy
+from .friction import phi_psi_em1  # the bristle weights: the same operations as the JAX step, in numpy
 from .mechanics import build_mechanics
 
 SUPPORTED_PROFILES = ("constant", "sine-velocity", "reversal", "chirp")
@@ -97,8 +97,12 @@ def prepare(model, params: dict, dtype=np.float64) -> Constants:
     def cast(x):
         return np.asarray(x, dtype=dtype)
 
-    def section(name):
-        return {k: _scalar(v, dtype, f"{name}.{k}") for k, v in params[name].items()}
+    def section(name, values=None):
+        return {k: _scalar(v, dtype, f"{name}.{k}") for k, v in (values or params[name]).items()}
+
+    derived = params["derived"]
+    controller = {**section("controller"),
+                  "feedforward_inertia": _scalar(derived.feedforward_inertia, dtype, "derived.feedforward_inertia")}
 
     return Constants(
         n=model.structure.n_dof, substeps=model.substeps, noise=model.noise,
@@ -107,7 +111,7 @@ def prepare(model, params: dict, dtype=np.float64) -> Constants:
         M=cast(arr["M"]), B=cast(arr["B"]), b=cast(arr["b"]), K=cast(arr["K"]), gear=cast(arr["gear"]),
         motor=cast(arr["motor"]), ratio=dtype(ratio), A0inv=cast(A0inv), A1=cast(A1), A0inv_b=cast(A0inv_b),
         s=dtype(arr["b"] @ A0inv_b), Dr=cast(arr["D"] @ arr["r"]), Mr=cast(arr["M"] @ arr["r"]),
-        friction=section("friction"), compensator=section("compensator"), controller=section("controller"),
+        friction=section("friction"), compensator=section("derived.compensator", derived.compensator), controller=controller,
         sensors=section("sensors"),
         torque_time_constant=_scalar(params["motor"]["torque_time_constant"], dtype, "motor.torque_time_constant"),
         torque_max=_scalar(params["motor"]["torque_max"], dtype, "motor.torque_max"),
@@ -172,7 +176,7 @@ def _bristle(lv: dict, z, v, h, g=None):
         g = lv["coulomb"] + (lv["stiction"] - lv["coulomb"]) * np.exp(-shape)
     a = np.where(g > 0, sigma0 * np.abs(v) / np.where(g > 0, g, 1.0), np.inf)
     x = a * h
-    phi, psi, em1 = _phi_psi_em1(x, np)
+    phi, psi, em1 = phi_psi_em1(x, np)
     E = 1.0 + em1
     T0 = sigma0 * phi * z + sigma1 * em1 * z * (1.0 / h)
     Deff = sigma0 * h * psi + sigma1 * phi + lv["viscous"]

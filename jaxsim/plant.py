@@ -24,8 +24,9 @@ import jax.numpy as jnp
 
 from .effects import Active, EffectContext
 from .fastmath import stored
-from .friction import BristleStep, _phi
+from .friction import BristleStep, phi
 from .mechanics import Mechanics, build_mechanics, dot, matvec
+from .params import as_params
 
 
 class PlantState(NamedTuple):
@@ -95,14 +96,14 @@ def make_integrator(model, params: dict) -> Integrator:
     x = h / params["motor"]["torque_time_constant"]
     return Integrator(mech=mech, h=h, A0inv=A0inv, A1=mech.M - 0.5 * h * mech.D - 0.25 * h * h * mech.K,
                       A0inv_b=A0inv_b, s=dot(mech.b, A0inv_b), Dr=mech.D @ mech.r, Mr=mech.M @ mech.r,
-                      lag_phi=_phi(x), lag_exp=jnp.exp(-x))
+                      lag_phi=phi(x), lag_exp=jnp.exp(-x))
 
 
 def initial_state(model, params: dict) -> PlantState:
     """On the reference and moving with it (dq = dp = 0), bristles relaxed, torque zero;
     effects may offset the initial angles (backlash: which flank the pinion rests on)."""
     n = model.structure.n_dof
-    dtype = jnp.result_type(params["load"]["inertia"])
+    dtype = as_params(params).dtype
     zero = jnp.zeros((), dtype)
     dq = jnp.zeros(n, dtype)
     active = Active(model, params)
@@ -213,7 +214,7 @@ class Measurement(NamedTuple):
 
 def _mod(x, step):
     """x mod step in [0, step), as x - step floor(x / step): vectorised arithmetic, where jnp.mod
-    is a scalar fmod call per element on CPU (~30 ns each, two per tick: 60 ns a scenario-step).
+    is a scalar fmod call per element on CPU, costly beside the arithmetic (docs/model.md).
     Differs from fmod by rounding of x (1e-16 rad), which moves a quantiser edge by as much."""
     return x - step * jnp.floor(x / step)
 

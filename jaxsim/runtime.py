@@ -24,9 +24,10 @@ import os
 import sys
 
 DEVICE_COUNT_FLAG = "--xla_force_host_platform_device_count"
-# 512-bit vectors (AVX-512: exp/log ~1.5x faster); Eigen rather than YNNPACK for the small
-# (B, 3) x (3, 3) dots of the plant substep (YNNPACK's per-call cost makes float32 dots ~4x
-# slower). Neither changes the results; a GPU backend ignores both.
+# 512-bit vectors (AVX-512: the vectorised exp and log at full width); Eigen rather than
+# YNNPACK for the small (B, 3) x (3, 3) dots of the plant substep (YNNPACK's per-call cost
+# outweighs dots that small, float32 ones above all). Neither changes the results; a GPU backend
+# ignores both. Figures: docs/model.md, "Figures behind the hot path's comments".
 CPU_CODEGEN_FLAGS = ("--xla_cpu_prefer_vector_width=512", "--xla_cpu_experimental_ynn_fusion_type=")
 
 

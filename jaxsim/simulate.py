@@ -23,6 +23,7 @@ from jax.extend.random import threefry_2x32
 from .controller import ControllerState, controller_step, initial_controller_state
 from .fastmath import runtime_one, stored
 from .mechanics import dot
+from .params import as_params
 from .plant import (
     PlantState,
     Reference,
@@ -94,8 +95,8 @@ def tick_noise(model, key, k, dtype):
     key, its two 32-bit words turned into float32 normals by the inverse error function.
 
     One hash per tick, where jax.random.normal(fold_in(key, k), (2,), float64) takes three (the
-    fold_in, then 64 bits per float64) and a float64 erf_inv (derot bench: ~60 ns of a ~560 ns
-    micado tick, against ~10). float32 normals are ample for sensor noise: 23-bit uniforms give
+    fold_in, then 64 bits per float64) and a float64 erf_inv, whose cost is a sizeable share of a
+    tick on CPU (docs/model.md). float32 normals are ample for sensor noise: 23-bit uniforms give
     normals to 5.3 sigma, each with 1e-7 relative rounding, scaled by noise of nrad."""
     if not model.noise:
         return jnp.zeros(2, dtype)
@@ -126,7 +127,7 @@ class Carry(NamedTuple):
     # carry it is computed once and stored, where XLA on CPU would fuse its evaluation (sin, or the
     # field track's atan2/arcsin: scalar library calls) into every consumer at the substeps and
     # evaluate it many times per tick (jax.lax.optimization_barrier does not survive XLA's CPU
-    # pipeline). Test stand, 4 substeps: 3x the tick's cost (jax.profiler).
+    # pipeline).
     ref_next: Reference
     # For a smooth profile, the exact reference at the anchor of the interval the next ticks' references
     # are interpolated in (`ClosedLoop.run`: anchors at ticks 1, 17, 33, ...); else unused.
@@ -145,11 +146,12 @@ class ClosedLoop:
     `simulate`, the campaign, the gymnasium environment (jaxsim.rl.core), diffsim, the diagnosis's
     tracking replay, so a scenario gets the same numerics on every road."""
 
-    def __init__(self, model, params: dict, profile: str, profile_p: dict):
+    def __init__(self, model, params, profile: str, profile_p: dict):
+        params = as_params(params)
         self.model, self.params, self.profile = model, params, profile
         self.raw_profile_p = profile_p
         self.profile_p = prepare(profile, profile_p)  # track constants once, not per substep
-        self.dtype = jnp.result_type(params["load"]["inertia"])
+        self.dtype = params.dtype
         self.integ = make_integrator(model, params)
         self.theta_fn = PROFILES[profile][0]
         self.smooth = profile in SMOOTH_PROFILES

@@ -35,7 +35,8 @@ def test_control_law_written_out():
                                                                          jnp.asarray(0.0)), ref, jnp.asarray(N))
     omega_meas = 0.01 + offset / (N * T)  # bearing-referred motor-encoder velocity
     ev = (c["velocity_feedforward"] * 0.01 + c["position_gain"] * e) - omega_meas
-    torque = c["velocity_gain"] * ev + 50.0 + c["torque_feedforward"] * c["feedforward_inertia"] * 1e-4
+    torque = (c["velocity_gain"] * ev + 50.0
+              + c["torque_feedforward"] * float(params.derived.feedforward_inertia) * 1e-4)
     assert float(tau) == pytest.approx(torque / N, rel=1e-12)
     assert float(new.integral_velocity) == pytest.approx(50.0 + c["velocity_integral_gain"] * ev * T, rel=1e-12)
 

@@ -98,7 +98,8 @@ def test_noise_floor_is_the_residual_of_the_true_model(data):
     runs, truth = data("none")
     analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
     params = analysis.nominal
-    params["friction"] = {**params["friction"], **{k: np.asarray(v) for k, v in truth["friction_true"].items()}}
+    params = params.replace(friction={**params["friction"],
+                                      **{k: np.asarray(v) for k, v in truth["friction_true"].items()}})
     step = analysis.step("truth", params, tracking=False)
     assert set(step.stats) == {"torque", "kinematic"}
     for channel, stats in step.stats.items():

@@ -120,8 +120,8 @@ def test_encoder_error_reads_its_fourier_series(stand):
     sin = np.array([0.0, 1.0, 0.0, -0.2]) * ARCSEC
     bare_model, bare_params = make_model(stand, noise=False)
     model, params = make_model(stand, effects={"encoder_error": {"cos": cos, "sin": sin}}, noise=False)
-    params["sensors"] = dict(params["sensors"], encoder_resolution=jnp.asarray(0.0))
-    bare_params["sensors"] = dict(bare_params["sensors"], encoder_resolution=jnp.asarray(0.0))
+    params = params.replace(sensors=dict(params["sensors"], encoder_resolution=jnp.asarray(0.0)))
+    bare_params = bare_params.replace(sensors=dict(bare_params["sensors"], encoder_resolution=jnp.asarray(0.0)))
     for theta in (0.0, 0.7, -2.0, 4.0):
         ref = Reference(jnp.asarray(theta), jnp.asarray(0.01), jnp.asarray(0.0))
         readings = []

@@ -160,3 +160,27 @@ def test_the_graph_sees_deferred_relative_and_from_imports():
     toy = {"a": {"b": [1]}, "b": {"c": [2]}, "c": {"a": [3]}, "d": {"a": [4]}}
     assert strongly_connected("abcd", toy) == [["a", "b", "c"]]
     assert shortest_cycle("a", {"a", "b", "c"}, toy) == ["a", "b", "c", "a"]
+
+
+def test_no_private_names_cross_module_boundaries():
+    """`from jaxsim.x import _name` between modules of the packages: a private name belongs to its module
+    (tests/ and the packages' own __init__ re-exports aside). Lists every offence with file:line."""
+    modules = module_files()
+    offences = []
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in _imports(tree):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                base = package.split(".")
+                base = ".".join(base[:len(base) - (node.level - 1)] + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            if base.split(".")[0] not in PACKAGES:
+                continue
+            for alias in node.names:
+                if alias.name.startswith("_") and not alias.name.startswith("__"):
+                    offences.append(f"{path.relative_to(ROOT)}:{node.lineno}: {base}.{alias.name}")
+    assert not offences, "private names imported across modules:\n" + "\n".join(offences)

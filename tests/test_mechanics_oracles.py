@@ -177,7 +177,7 @@ def test_feedforward_inertia_is_the_bearing_referred_inertia(write_config):
     n2 = _v(cfg, "transmission", "gear_teeth") / _v(cfg, "transmission", "pinion_teeth")
     expected = ((_v(cfg, "motor", "inertia") + _v(cfg, "transmission", "hd_inertia")) * (n1 * n2) ** 2
                 + _v(cfg, "load", "inertia") + _v(cfg, "transmission", "pinion_inertia") * n2**2)
-    assert float(params["controller"]["feedforward_inertia"]) == pytest.approx(expected, rel=1e-13)
+    assert float(params.derived.feedforward_inertia) == pytest.approx(expected, rel=1e-13)
 
 
 def test_test_stand_matches_matrix_exponential_with_second_order_convergence(write_config, open_loop):

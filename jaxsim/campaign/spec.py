@@ -236,7 +236,7 @@ class CampaignSpec:
     compensation: str = "none"
     noise: bool = True
     refraction: bool = False
-    lanes: int = 512  # per-call overhead ~7 us a tick: 512 lanes ~5 % faster than 256 (docs/campaigns.md)
+    lanes: int = 512  # wide enough to amortise each tick's per-call overhead over the block (docs/campaigns.md)
     chunk_size: int = 0  # 0: auto (not part of the results, nor of the hash)
     space: tuple[Axis, ...] = ()
     source: str = "default"  # where it came from (not part of the hash)

@@ -1,8 +1,10 @@
 """List the registered physical effects and their parameters (with units and meaning).
 
 Effects are added to a simulation with --effect NAME[:key=value,...]; at their
-default parameters they leave the plant unchanged. On a linear axis read rad as m
-and N m as N.
+default parameters they leave the plant unchanged. A parameter's range is its physical
+bounds (values outside are refused, fitted values kept inside); a campaign sweeps any
+parameter as "NAME.PARAM" (or "NAME.PARAM[i]") in [space]. On a linear axis read rad as
+m and N m as N.
 
 Examples:
   derot effects
@@ -10,6 +12,8 @@ Examples:
 """
 
 from __future__ import annotations
+
+import math
 
 NAME = "effects"
 HELP = "list the registered physical effects and their parameters"
@@ -34,5 +38,7 @@ def run(args) -> int:
         print(f"{name}: {effect.summary}{needs}")
         for key, spec in effect.parameters.items():
             default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            print(f"    {key:<16} default {str(default):<28} [{spec.unit}]  {spec.meaning}")
+            lo, hi = spec.bounds
+            bounds = "" if (lo, hi) == (-math.inf, math.inf) else f"  (range [{lo:g}, {hi:g}] {spec.unit})"
+            print(f"    {key:<16} default {str(default):<28} [{spec.unit}]  {spec.meaning}{bounds}")
     return 0

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from jaxsim.config import LINEAR_EFFECT_UNITS, Config, parse_config
 from jaxsim.effects import REGISTRY
+from jaxsim.files import atomic_write_text
 
 
 def _number(x: float) -> str:
@@ -65,12 +64,4 @@ def write_fitted_config(path: str | Path, text: str) -> Path:
     path = Path(path)
     parse_config(text, str(path))  # refuses to write what could not be read back
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, lambda f: f.write(text))

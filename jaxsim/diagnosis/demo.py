@@ -119,7 +119,7 @@ def simulate_scenario(hidden: dict[str, dict], seed: int = 0, config: str = "tes
         effects[name] = ov
     model, params = make_model(cfg, effects=effects, noise=True)
     factors = FRICTION_OFF if friction_off is None else friction_off
-    params["friction"] = {k: v * factors.get(k, 1.0) for k, v in params["friction"].items()}
+    params = params.replace(friction={k: v * factors.get(k, 1.0) for k, v in params["friction"].items()})
     if model.dt != 1.0 / RATE_HZ:
         raise ValueError(f"demo data need a {RATE_HZ:g} Hz controller")
     batch, lengths, n_max = _reference_tables(RATE_HZ)

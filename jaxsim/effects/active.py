@@ -18,11 +18,10 @@ from .registry import REGISTRY
 
 
 class Active:
-    def __init__(self, model, params: dict, skip: tuple[str, ...] = ()):
-        """The effects of `model` (names in the registry) less `skip`, with their parameters from `params`."""
-        names = tuple(n for n in model.effects if n not in skip)
-        self.names = names
-        self._entries = tuple((REGISTRY[n], params["effects"][n]) for n in names)
+    def __init__(self, model, params):
+        """The effects of `model` (names in the registry), with their parameters from `params["effects"]`."""
+        self.names = tuple(model.effects)
+        self._entries = tuple((REGISTRY[n], params["effects"][n]) for n in self.names)
 
     def __bool__(self) -> bool:
         return bool(self._entries)

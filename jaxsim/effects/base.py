@@ -144,8 +144,9 @@ def harmonics(theta, k_max: int):
     """(cos(k theta), sin(k theta)) for k = 1..k_max, each a list of k_max arrays.
 
     Two transcendental evaluations whatever k_max: the higher harmonics by the angle-addition
-    recurrence (rounding grows ~k eps, 1e-15 at k = 10). On CPU a sin/cos costs ~20 flops of a
-    multiply-add, and position-dependent friction evaluated 2 x 4 x 2 of them per substep."""
+    recurrence (rounding grows ~k eps, 1e-15 at k = 10). On CPU a sin/cos costs many times a
+    multiply-add, and position-dependent friction needs several harmonics at every substep
+    (figures: docs/model.md)."""
     s1, c1 = sincos(theta)  # vectorised arithmetic (jaxsim.fastmath): jnp.sin/cos are scalar calls on CPU
     cos_k, sin_k = [c1], [s1]
     for _ in range(k_max - 1):

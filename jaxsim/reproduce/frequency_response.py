@@ -62,7 +62,7 @@ def frequencies(quick: bool):
 def compute(quick: bool = False) -> dict:
     from jaxsim.config import load_config
     from jaxsim.frf import fit_rigid_body, linear_frf, rigid_body_frf, steady_drive_torque, stepped_sine, stribeck_slope
-    from jaxsim.linear import _mechanics_numpy, eigenfrequencies
+    from jaxsim.linear import eigenfrequencies, mechanics_numpy
     from jaxsim.mechanics import bearing_referred_inertia
     from jaxsim.model import make_model
 
@@ -82,7 +82,7 @@ def compute(quick: bool = False) -> dict:
     J, d, rms_db, rms_deg = fit_rigid_body(f, out["H_slide"], FIT_MAX_HZ)
     out.update(J=J, d=d, fit_rms_db=rms_db, fit_rms_deg=rms_deg, fit_dense=rigid_body_frf(f_dense, J, d))
     out["J_rigid"] = float(bearing_referred_inertia(model.structure, params))
-    mech, M, D, K, b = _mechanics_numpy(model, params, "sliding")
+    mech, M, D, K, b = mechanics_numpy(model, params, "sliding")
     r = np.asarray(mech.r, float)
     out["d_drive"] = float(r @ (D - float(params["friction"]["viscous"]) * np.outer(b, b)) @ r)  # d_M N^2
     out["slope"] = stribeck_slope(params, OMEGA_SLIDING)

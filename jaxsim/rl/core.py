@@ -221,9 +221,22 @@ def advance(loop, key, carry, first_tick, tau, n_ticks: int):
 
 
 def reset_scenario(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario):
-    """From rest on the track: the classical loop alone for the pre-roll. Returns (state, observation)."""
+    """From rest on the track: the classical loop alone for the pre-roll. Returns (state, observation).
+
+    The pre-roll runs as zero-action steps of `ticks_per_step` ticks (and the remainder), the calls the
+    evaluation (jaxsim.rl.evaluate) makes before its policy engages: the same numbers, bit for bit."""
     loop = scenario_loop(spec, const, scenario)
-    carry, row, _ = advance(loop, scenario.key, loop.initial(), 0, 0.0, spec.pre_roll_ticks)
+    n_steps, rest = divmod(spec.pre_roll_ticks, spec.ticks_per_step)
+    zero = jnp.zeros((), loop.dtype)
+
+    def step(c, k):
+        carry, row, _ = advance(loop, scenario.key, c[0], k, 0.0, spec.ticks_per_step)
+        return (carry, row), None
+
+    (carry, row), _ = jax.lax.scan(step, (loop.initial(), Row(*([zero] * 6))),
+                                   jnp.arange(n_steps, dtype=jnp.int32) * spec.ticks_per_step)
+    if rest:
+        carry, row, _ = advance(loop, scenario.key, carry, n_steps * spec.ticks_per_step, 0.0, rest)
     state = EnvState(carry, jnp.asarray(spec.pre_roll_ticks, jnp.int32), jnp.zeros((), jnp.int32), row)
     return state, observe(scales, loop.ratio, row)
 

@@ -21,7 +21,7 @@ N, PRE, EXP = 3, 0.5, 0.25  # scenarios, s, s (short: CI)
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("comp")
-    policy = Policy(init_mlp(jax.random.PRNGKey(7), (8, 16, 1), last_scale=0.3), "tanh", "tanh",
+    policy = Policy(init_mlp(jax.random.PRNGKey(7), (8, 16, 1), last_scale=0.03), "tanh", "tanh",  # acts, not chaotic
                     {"env": {"ticks_per_step": 5, "pre_roll": 0.1, "scenario_seed": TRAIN_SEED}, "algo": "test"})
     model = tmp / "random.npz"
     save_policy(model, policy)
@@ -99,7 +99,10 @@ def test_learned_compensator_equals_the_policy_acting_in_the_env(run):
                 break
         rms.append(np.sqrt(np.mean(np.square(errs[-n_exp_steps:]))))
     rows = np.genfromtxt(out / "scenarios.csv", delimiter=",", names=True)
-    np.testing.assert_allclose(rows["random_rms_arcsec"], rms, rtol=1e-6)
+    # The command and the env run the same loop (jaxsim.simulate.ClosedLoop, 5-tick steps) compiled into two
+    # programs (lanes batched, ticks shared or per lane), which round the track differently at the ulp; the
+    # closed loop with a policy in it amplifies that (a small policy here: a large random one is chaotic).
+    np.testing.assert_allclose(rows["random_rms_arcsec"], rms, rtol=1e-4)
     assert not np.allclose(rows["random_rms_arcsec"], rows["classical_rms_arcsec"], rtol=1e-3)  # it acts
 
 

@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from jaxsim import runtime
 
-    runtime.apply(args._host_devices(args) if args._host_devices else None)
+    applied, message = runtime.apply(args._host_devices(args) if args._host_devices else None)
+    if not applied:
+        print(f"derot {args.command}: warning: {message}", file=sys.stderr)
     from jaxsim.config import ConfigError
     from jaxsim.measurement import MeasurementError
     from jaxsim.model import EffectError

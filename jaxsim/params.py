@@ -10,9 +10,11 @@
 section), the parameters of the added effects, and the values derived from the
 configuration (`Derived`), which are not configuration entries and are not written back
 into a fitted configuration. It is a JAX pytree (every leaf may carry a batch axis) and a
-read-only mapping (`params["friction"]`, `params["effects"]`, `params["derived"]`), so code
-that builds a variant with dict idioms (`{**params, "friction": ...}`) gets a plain dict,
-which `as_params` turns back into a `Params` (the simulation's entry points do).
+mapping (`params["friction"]`, `params["effects"]`, `params["derived"]`) whose top level is
+not assigned to: a variant is `params.replace(friction={...})`, or built with dict idioms
+(`{**params, "friction": ...}`: a plain dict, which `as_params` turns back into a `Params`, as
+the simulation's entry points do). The section dicts themselves are plain dicts, shared
+between a tree and its variants: change them by replacing them, not in place.
 
 `merge(const, varying)`: the shared (unbatched) tree with one scenario's varying leaves put
 in; the campaign, the env and the pictures' re-simulation build each lane's tree with it.

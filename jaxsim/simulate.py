@@ -168,8 +168,9 @@ class ClosedLoop:
 
     def initial(self) -> Carry:
         """At rest on the reference at t = 0."""
-        # The profile's raw parameters here, as every run so far started (prepared track constants give
-        # the same angle to rounding, not to the bit).
+        # The profile's raw parameters here, not the prepared ones: the start state is part of every result's
+        # bits (campaign results are reproducible across versions), and prepared track constants give the
+        # same angle to rounding only.
         t0 = jnp.zeros((), self.dtype)
         ref0 = evaluate(self.theta_fn, self.raw_profile_p, t0)
         ref1 = evaluate(self.theta_fn, self.raw_profile_p, t0 + jnp.asarray(self.model.dt, self.dtype))
@@ -251,9 +252,11 @@ class ClosedLoop:
 
         Returns (carry, Trace of the ticks or None). Chunked runs (progress bars, campaigns, env
         steps) call this repeatedly; a smooth profile's reference at tick k is the same whatever the
-        split (`_references`), so the result equals one long call: bit for bit when every call starts
-        on a multiple of NOISE_CHUNK ticks (campaign segments do), else to rounding (the same numbers,
-        computed in other fused kernels)."""
+        split (`_references`), so the result equals one long call to rounding (the same numbers,
+        computed in other fused kernels), and bit for bit when every call starts on a multiple of
+        NOISE_CHUNK ticks (the default campaign's segments do; a campaign whose pre-roll is not a
+        multiple of NOISE_CHUNK ms has its exposure's chunks start between anchors: the general form,
+        two anchor evaluations per chunk instead of one)."""
         model, dtype = self.model, self.dtype
 
         def tick(carry, x):
@@ -336,8 +339,9 @@ class ClosedLoop:
         if n < C:
             refs, anchor = any_start(carry)
             return refs, lambda after: anchor
-        # A whole chunk: the aligned form, computed outside the cond (so that XLA compiles it as every aligned
-        # run always has), replaced by the general one where the chunk does not start on an anchor. The next
+        # A whole chunk: the aligned form, computed outside the cond (inside a branch XLA would fuse it
+        # otherwise, and round it otherwise), replaced by the general one where the chunk does not start on
+        # an anchor. The next
         # anchor of an aligned chunk is the reference it ends on, which the loop carries on as ref_next: it is
         # taken from the carry after the chunk, not from the chunk's evaluation of it (a second consumer of
         # that value would change how XLA fuses the aligned chunk, and so its rounding).

@@ -163,8 +163,8 @@ def test_the_graph_sees_deferred_relative_and_from_imports():
 
 
 def test_no_private_names_cross_module_boundaries():
-    """`from jaxsim.x import _name` between modules of the packages: a private name belongs to its module
-    (tests/ and the packages' own __init__ re-exports aside). Lists every offence with file:line."""
+    """`from jaxsim.x import _name`, or `module._name` of an imported module, between modules of the packages:
+    a private name belongs to its module. Lists every offence with file:line."""
     modules = module_files()
     offences = []
     for name, path in modules.items():
@@ -183,4 +183,18 @@ def test_no_private_names_cross_module_boundaries():
             for alias in node.names:
                 if alias.name.startswith("_") and not alias.name.startswith("__"):
                     offences.append(f"{path.relative_to(ROOT)}:{node.lineno}: {base}.{alias.name}")
+        # module._name: a private attribute of an imported module of the packages
+        bound = set()
+        for node in _imports(tree):
+            if isinstance(node, ast.Import):
+                bound |= {a.asname for a in node.names if a.asname and a.name in modules}
+            else:
+                base = package.split(".")
+                base = ".".join(base[:len(base) - (node.level - 1)] + ([node.module] if node.module else [])) \
+                    if node.level else (node.module or "")
+                bound |= {a.asname or a.name for a in node.names if f"{base}.{a.name}" in modules}
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in bound
+                    and node.attr.startswith("_") and not node.attr.startswith("__")):
+                offences.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.value.id}.{node.attr}")
     assert not offences, "private names imported across modules:\n" + "\n".join(offences)

@@ -35,12 +35,12 @@ class Unbalance(Effect):
     name = NAME
     summary = "gravity torque of an off-centre instrument mass, A sin(theta + phase)"
     parameters = {
-        "amplitude": Param((0.0,), "N m", "m g r of the off-centre mass, at the bearing", (0.0, math.inf)),
-        "phase": Param((0.0,), "rad", "bearing angle at which the torque is largest, less pi/2"),
+        "amplitude": Param(0.0, "N m", "m g r of the off-centre mass, at the bearing", (0.0, math.inf)),
+        "phase": Param(0.0, "rad", "bearing angle at which the torque is largest, less pi/2"),
     }
 
     def force(self, p, ctx, params, mech):
-        return p["amplitude"][0] * jnp.sin(ctx.theta_gear + p["phase"][0]) * mech.gear
+        return p["amplitude"] * jnp.sin(ctx.theta_gear + p["phase"]) * mech.gear
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_simulated_torque_balances_the_unbalance(unbalance):
     n = 20_000  # 20 s: the bearing turns 0.4 rad, the torque changes by a third of its amplitude
     runs = {}
     for a in (0.0, amplitude):
-        model, params = make_model(config, effects={NAME: {"amplitude": [a], "phase": [phase]}}, noise=False)
+        model, params = make_model(config, effects={NAME: {"amplitude": a, "phase": phase}}, noise=False)
         runs[a] = simulate(model, params, "constant", profile, key, n)
     assert model.effects == (NAME,)
     ratio = float(build_mechanics(model.structure, params).ratio)
@@ -75,14 +75,14 @@ def test_simulated_torque_balances_the_unbalance(unbalance):
 def test_fitted_from_runs_to_the_truth(unbalance):
     """Demo runs with the unbalance hidden; `fit` recovers amplitude and phase and brings the torque
     channel to its noise floor."""
-    truth = {"amplitude": [60.0], "phase": [0.7]}
+    truth = {"amplitude": 60.0, "phase": 0.7}
     runs, _ = simulate_scenario({NAME: truth}, seed=3)
     analysis = Analysis(load_config("test_stand"), as_runs(runs), tracking=False)
     assert NAME in analysis.candidates
     result, steps, _ = analysis.fit([NAME])
     fitted = result["params"]
-    assert fitted[f"{NAME}.amplitude"]["value"][0] == pytest.approx(60.0, rel=0.05)
-    assert fitted[f"{NAME}.phase"]["value"][0] == pytest.approx(0.7, abs=0.05)
+    assert fitted[f"{NAME}.amplitude"]["value"] == pytest.approx(60.0, rel=0.05)  # a polar pair of scalars
+    assert fitted[f"{NAME}.phase"]["value"] == pytest.approx(0.7, abs=0.05)
     torque = result["after"]["torque"]
     assert torque["rms"] <= 1.5 * result["noise_floor"]["torque"]
     assert result["before"]["torque"]["rms"] > 3 * result["noise_floor"]["torque"]  # the fit had work to do
@@ -99,8 +99,8 @@ noise = false
 [space]
 dec = -40.0
 ha = -1.0
-"{NAME}.amplitude[0]" = {{ values = [0.0, 400.0] }}
-"{NAME}.phase[0]" = 1.1
+"{NAME}.amplitude" = {{ values = [0.0, 400.0] }}
+"{NAME}.phase" = 1.1
 """
 
 
@@ -109,12 +109,12 @@ def test_swept_by_its_parameter_path(unbalance, tmp_path_factory):
     with the effect at that value."""
     directory, _, spec, _ = run_campaign_from_text(tmp_path_factory, "unbalance", "unbalance.toml", CAMPAIGN)
     ds = xr.open_dataset(directory / "base" / RESULTS)
-    amplitudes = ds[f"{NAME}.amplitude[0]"].values
+    amplitudes = ds[f"{NAME}.amplitude"].values
     assert list(amplitudes) == [0.0, 400.0]
-    assert ds[f"{NAME}.amplitude[0]"].attrs["units"] == "N m"
+    assert ds[f"{NAME}.amplitude"].attrs["units"] == "N m"
     rms = []
     for s, a in enumerate(amplitudes):
-        model, params = make_model(load_config("micado"), effects={NAME: {"amplitude": [a], "phase": [1.1]}},
+        model, params = make_model(load_config("micado"), effects={NAME: {"amplitude": a, "phase": 1.1}},
                                    noise=False)
         assert model.effects == (NAME,)
         dec, ha = math.radians(-40.0), -1.0 * math.pi / 12 - OMEGA_EARTH * spec.pre_roll
@@ -134,8 +134,9 @@ def test_path_variables_are_checked(unbalance):
 
     base = {"config": "micado", "n": 4}
     bad = {
-        f"{NAME}.amplitude": "name one element",
-        f"{NAME}.amplitude[3]": "has 1 elements",
+        f"{NAME}.amplitude[0]": "is a number, not an array",
+        "encoder_error.cos": "name one element",
+        "encoder_error.cos[4]": "has 4 elements",
         f"{NAME}.mass": "has no parameter 'mass'",
         "nonexistent.width": "no effect 'nonexistent'",
     }
@@ -143,10 +144,10 @@ def test_path_variables_are_checked(unbalance):
         with pytest.raises(CampaignError, match=message):
             parse_spec({**base, "space": {key: 1.0}}, "t.toml")
     with pytest.raises(CampaignError, match=r"outside the allowed \[0.0, inf\]"):
-        parse_spec({**base, "space": {f"{NAME}.amplitude[0]": -1.0}}, "t.toml")
+        parse_spec({**base, "space": {f"{NAME}.amplitude": -1.0}}, "t.toml")
     with pytest.raises(CampaignError, match="sets backlash.width as space.backlash_width does"):
         parse_spec({**base, "space": {"backlash_width": 5.0, "backlash.width": 1e-5}}, "t.toml")
     # a table per effect reads as its paths
-    spec = parse_spec({**base, "space": {NAME: {"amplitude[0]": {"min": 0.0, "max": 10.0}}}}, "t.toml")
-    assert [a.name for a in spec.space] == [f"{NAME}.amplitude[0]"]
-    assert spec.variables()[-1] == f"{NAME}.amplitude[0]"
+    spec = parse_spec({**base, "space": {NAME: {"amplitude": {"min": 0.0, "max": 10.0}}}}, "t.toml")
+    assert [a.name for a in spec.space] == [f"{NAME}.amplitude"]
+    assert spec.variables()[-1] == f"{NAME}.amplitude"

@@ -78,6 +78,9 @@ _SWITCHES = {
     "backlash": (["backlash_width"], 0.0),
     "friction_scale": (["friction_factor"], 1.0),
 }
+# Named variables that set one leaf of an effect switched on otherwise (by a path variable or the
+# configuration's own [effects.*] table): applied when listed in [space].
+_DEPENDENT = {"backlash_contact": ("backlash", "initial_contact")}
 
 
 def _named_active(spec: CampaignSpec, effect: str) -> bool:
@@ -132,6 +135,13 @@ def make_plan(spec: CampaignSpec) -> Plan:
                                    noise=spec.noise)
     except EffectError as exc:
         raise CampaignError(f"{origin}: space: {exc}") from None
+    for name in path_variables(spec):  # element indices against the configured lengths (a fitted table may differ)
+        effect, param, index = variable(name).path
+        if effect in model.effects and index is not None:
+            length = np.shape(params["effects"][effect][param])[-1]
+            if index >= length:
+                raise CampaignError(f"{origin}: space.{name}: {config.name}'s {effect}.{param} has {length} "
+                                    f"elements (index 0 .. {length - 1})")
     n_pre = ticks(spec.pre_roll, model.dt, "pre_roll", origin)
     n_exp = ticks(spec.exposure, model.dt, "exposure", origin)
     design = sample_design(spec)
@@ -217,6 +227,10 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
                                           "initial_contact": rows["backlash_contact"]}
     if "friction_scale" in named:
         varying["effects"]["friction_scale"] = {"factor": rows["friction_factor"]}
+    listed = {a.name for a in spec.space}
+    for name, (effect, leaf) in _DEPENDENT.items():
+        if name in listed and effect in effects and effect not in named:
+            varying["effects"].setdefault(effect, {})[leaf] = rows[name]
     # Path variables: the parameter (or one element of it) per lane, in the effect's own unit.
     lanes = len(ids)
     for name in path_variables(spec):

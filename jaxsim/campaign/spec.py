@@ -352,15 +352,19 @@ def _axis(origin: str, name: str, raw: Any, sampling: str) -> Axis:
 _AXIS_KEYS = {"min", "max", "points", "values"}
 
 
-def _flatten_space(space: dict) -> dict:
-    """[space.EFFECT] tables read as "EFFECT.PARAM" keys (a table without axis keys is a table of variables)."""
+def _flatten_space(space: dict, origin: str) -> dict:
+    """[space.EFFECT] tables read as "EFFECT.PARAM" keys: a table named after a registered effect, or any
+    table without axis keys, is a table of variables. The same variable given twice is refused."""
+    from ..effects import REGISTRY
+
     out = {}
     for name, raw in space.items():
-        if isinstance(raw, dict) and name not in VARIABLES and raw and not (set(raw) & _AXIS_KEYS):
-            for sub, value in raw.items():
-                out[f"{name}.{sub}"] = value
-        else:
-            out[name] = raw
+        table = isinstance(raw, dict) and name not in VARIABLES and raw and \
+            (name in REGISTRY or not (set(raw) & _AXIS_KEYS))
+        for key, value in ({f"{name}.{sub}": v for sub, v in raw.items()} if table else {name: raw}).items():
+            if key in out:
+                raise CampaignError(f"{_where(origin, 'space.' + key)} is given twice")
+            out[key] = value
     return out
 
 
@@ -420,7 +424,7 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
             raise CampaignError(f"{_where(origin, 'space')} must be a table of scenario variables")
     else:
         space = DEFAULT_SPACE
-    space = _flatten_space(space)
+    space = _flatten_space(space, origin)
     for name in sorted(set(space) - set(VARIABLES)):
         var = path_variable(name)
         if isinstance(var, str):

@@ -115,10 +115,8 @@ def run(args) -> int:
         raise UserError("--seconds must be > 0")
     if args.error_batch < 0:
         raise UserError("--error-batch must be >= 0")
-    # derot's main applied the flags already; again, for its message (and for a caller that did not)
-    applied, message = runtime.apply(host_devices(args))
-    if not applied:
-        print(f"derot bench: warning: {message}", file=sys.stderr)
+    # derot's main applied the flags already (and warned if it could not); again, for the message
+    _, message = runtime.apply(host_devices(args))
     from jaxsim.bench import format_report, run_bench
     from jaxsim.bench_workers import default_workers
 

@@ -24,7 +24,7 @@ HELP = "replay runs through the model: residual per channel, where the model fai
 
 
 def add_arguments(p):
-    from ._diagnosis_common import add_run_arguments
+    from .diagnosis_common import add_run_arguments
 
     add_run_arguments(p)
     p.add_argument("--plots", metavar="DIR", help="write one PNG per channel (the views) into DIR")
@@ -37,7 +37,7 @@ def run(args) -> int:
     from jaxsim.diagnosis import Analysis
     from jaxsim.diagnosis.plots import plot_channel
 
-    from ._diagnosis_common import load, table
+    from .diagnosis_common import load, table
 
     config, runs, names = load(args)
     analysis = Analysis(config, runs, names, tracking=not args.no_tracking)

@@ -21,7 +21,7 @@ HELP = "refit the friction, score every registered effect as the missing one"
 
 
 def add_arguments(p):
-    from ._diagnosis_common import add_run_arguments
+    from .diagnosis_common import add_run_arguments
 
     add_run_arguments(p)
 
@@ -31,7 +31,7 @@ def run(args) -> int:
 
     from jaxsim.diagnosis import Analysis
 
-    from ._diagnosis_common import load, table
+    from .diagnosis_common import load, table
 
     config, runs, names = load(args)
     analysis = Analysis(config, runs, names, tracking=not args.no_tracking)

@@ -24,7 +24,7 @@ HELP = "fit friction and added effects to runs, write the fitted configuration"
 
 
 def add_arguments(p):
-    from ._diagnosis_common import add_run_arguments
+    from .diagnosis_common import add_run_arguments
 
     add_run_arguments(p)
     p.add_argument("--add", action="append", default=[], metavar="EFFECT[:key,...]",
@@ -45,7 +45,7 @@ def run(args) -> int:
     from jaxsim.diagnosis.configio import fitted_config_text, write_fitted_config
     from jaxsim.diagnosis.plots import plot_steps
 
-    from ._diagnosis_common import load, table
+    from .diagnosis_common import load, table
 
     config, runs, names = load(args)
     add, only = [], {}

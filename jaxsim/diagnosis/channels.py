@@ -210,7 +210,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
             d_meas = theta_motor / n1 - n2 * (theta - e + theta_bf)
             mesh = MeshReplay(t_mesh, d_meas, data["start"], data["start_index"], data["contact_index"],
                               data["contact_sign"], k_mesh)
-            _, twist = active.replay_mesh(mech, mesh)
+            twist = active.replay_mesh(mech, mesh)
         if twist is None:
             twist = t_mesh / k_mesh
         kin_pred = theta_bf + twist / n2 - e
@@ -250,11 +250,11 @@ class Replay:
         idx, sign = self.first_contact(model, params, preps, self.bounds) if self.has_kinematic else (self.bounds[:-1], None)
         self.data["contact_index"] = jnp.asarray(idx)
         self.data["contact_sign"] = jnp.asarray(np.ones(len(preps)) if sign is None else sign)
-        self._keep = []
+        self.keep = []
         for p in preps:
             m = len(decimate(np.zeros(p.n), p.q))
             edge = edge_samples(p.dt, p.q)
-            self._keep.append(slice(edge, max(edge + 1, m - edge)))
+            self.keep.append(slice(edge, max(edge + 1, m - edge)))
 
     @staticmethod
     def first_contact(model, params, preps, bounds, hold: int = 10, level: float = 5.0):
@@ -306,18 +306,18 @@ class Replay:
         out = []
         for i, p in enumerate(self.preps):
             seg = np.asarray(x[self.bounds[i]:self.bounds[i + 1]])
-            d = decimate(seg, p.q)[self._keep[i]]
+            d = decimate(seg, p.q)[self.keep[i]]
             if channel == "kinematic":
                 d = d - d.mean(axis=0)
             out.append(d)
         return out
 
     def decimated_time(self) -> list[np.ndarray]:
-        return [p.t[:: p.q][: len(decimate(np.zeros(p.n), p.q))][self._keep[i]] for i, p in enumerate(self.preps)]
+        return [p.t[:: p.q][: len(decimate(np.zeros(p.n), p.q))][self.keep[i]] for i, p in enumerate(self.preps)]
 
     def decimated(self, name: str) -> list[np.ndarray]:
         """A prepared signal (theta_f, v, a) on the residuals' samples (decimated, trimmed)."""
-        return [decimate(getattr(p, name), p.q)[self._keep[i]] for i, p in enumerate(self.preps)]
+        return [decimate(getattr(p, name), p.q)[self.keep[i]] for i, p in enumerate(self.preps)]
 
     def predict_full(self, params) -> dict[str, np.ndarray]:
         tau_pred, kin_pred = predict_channels(self.model, params, self.data, self.has_motor)

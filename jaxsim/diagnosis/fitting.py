@@ -84,6 +84,16 @@ def _set(tree, path, value):
     return new
 
 
+def _element(x, index):
+    """Element `index` of an array leaf, or the scalar leaf itself (index None)."""
+    return x if index is None else x[index]
+
+
+def _with(leaf, index, value):
+    """The leaf with element `index` set to value (index None: a scalar leaf replaced)."""
+    return value if index is None else jnp.asarray(leaf).at[index].set(value)
+
+
 def apply_layout(layout: tuple[Entry, ...], x, scales, params):
     """The parameter tree with the layout's leaves set from x."""
     i = 0
@@ -95,8 +105,8 @@ def apply_layout(layout: tuple[Entry, ...], x, scales, params):
         else:
             u, w = x[i] * scales[i], x[i + 1] * scales[i + 1]
             amp, ph = jnp.sqrt(u * u + w * w), jnp.arctan2(w, u)
-            params = _set(params, e.path, jnp.asarray(_get(params, e.path)).at[e.index].set(amp))
-            params = _set(params, e.phase_path, jnp.asarray(_get(params, e.phase_path)).at[e.index].set(ph))
+            params = _set(params, e.path, _with(_get(params, e.path), e.index, amp))
+            params = _set(params, e.phase_path, _with(_get(params, e.phase_path), e.index, ph))
         i += e.width
     return params
 
@@ -112,7 +122,7 @@ def read_layout(layout, params) -> tuple[np.ndarray, np.ndarray]:
             xs.append(value / scale)
             scales.append(scale)
         else:
-            phase = float(np.asarray(_get(params, e.phase_path))[e.index])
+            phase = float(_element(np.asarray(_get(params, e.phase_path)), e.index))
             if value == 0:
                 xs += [POLAR_START, POLAR_START]
             else:
@@ -132,7 +142,9 @@ def effect_layout(name: str, params) -> tuple[Entry, ...]:
         else:
             out += [Entry("value", ("effects", name, key), i) for i in range(leaf.shape[0])]
     for amp, ph in tpl.get("polar", ()):
-        out += [Entry("polar", ("effects", name, amp), i, ("effects", name, ph)) for i in range(np.asarray(p[amp]).shape[0])]
+        leaf = np.asarray(p[amp])
+        indices = [None] if leaf.ndim == 0 else range(leaf.shape[0])  # a scalar pair, or element by element
+        out += [Entry("polar", ("effects", name, amp), i, ("effects", name, ph)) for i in indices]
     return tuple(out)
 
 
@@ -304,7 +316,7 @@ def parameter_report(state: FitState) -> dict:
             v = _get(p, e.path)
             out.append(v if e.index is None else v[e.index])
             if e.kind == "polar":
-                out.append(_get(p, e.phase_path)[e.index])
+                out.append(_element(_get(p, e.phase_path), e.index))
         return jnp.stack([jnp.asarray(o, dtype=float) for o in out])
 
     values = np.asarray(leaves(jnp.asarray(x)))

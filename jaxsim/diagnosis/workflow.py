@@ -89,7 +89,7 @@ class Analysis:
         for i, p in enumerate(self.preps):
             pred = replay_tracking(self.model, params, p.t, p.theta_ref)
             measured = p.theta_ref - p.theta
-            keep = self.replay._keep[i]
+            keep = self.replay.keep[i]
             res.append(decimate(measured - pred, p.q)[keep])
             meas.append(decimate(measured, p.q)[keep])
         return res, meas

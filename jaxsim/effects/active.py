@@ -7,13 +7,15 @@
 The plant (jaxsim.plant), the closed loop and the diagnosis replay (jaxsim.diagnosis.channels)
 call the effects only through it, so an effect defined anywhere (a subclass of `Effect`,
 registered with `jaxsim.effects.register`) is simulated, fitted and swept with no other code.
-Sums start from the caller's value and add the effects in the model's order (the results do
-not depend on which caller sums).
+Sums start from the caller's value and add the effects in the model's order; friction levels
+pass through the effects in the model's order, the plant applying those evaluated once per
+controller period (`levels_per_tick`) first (the shipped ones multiply, so the order is moot).
 """
 
 from __future__ import annotations
 
 from .base import EffectContext, MeshReplay
+from .parameters import EffectError
 from .registry import REGISTRY
 
 
@@ -73,12 +75,15 @@ class Active:
         return start
 
     def replay_mesh(self, mech, mesh: MeshReplay):
-        """(names, twist): the effects that replay the mesh twist and the twist of the first of them
-        (each effect's replay is a whole mesh law, they do not compose); ((), None) if none does."""
+        """The mesh twist of the one effect with a mesh law (`Effect.replay_mesh`), or None if none has
+        one. A mesh law is the whole law of the mesh, so two of them do not compose: refused."""
         names = self.with_hook("replay_mesh")
+        if len(names) > 1:
+            raise EffectError(f"effects {', '.join(names)} each define the mesh law (replay_mesh): at most one may")
         for effect, p in self._entries:
             if effect.name in names:
                 twist = effect.replay_mesh(p, mech, mesh)
-                if twist is not None:
-                    return names, twist
-        return (), None
+                if twist is None:
+                    raise EffectError(f"effect '{effect.name}': replay_mesh returned no twist")
+                return twist
+        return None

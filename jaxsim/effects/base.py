@@ -44,6 +44,10 @@ class Param:
     # fitted values are projected into it, campaign variables on the parameter are checked against it.
     bounds: tuple[float, float] = (-math.inf, math.inf)
 
+    def __post_init__(self):
+        if isinstance(self.default, list):  # an array parameter's default, however written
+            object.__setattr__(self, "default", tuple(self.default))
+
     def outside(self, value) -> bool:
         """True if any element of `value` lies outside `bounds`."""
         lo, hi = self.bounds

@@ -256,27 +256,29 @@ def env_step(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario
     return state, observe(scales, loop.ratio, row), reward(scales, mean_e2, a), terminated, mean_e2
 
 
-def _reset_key(spec: EnvSpec) -> EnvSpec:
+def reset_key(spec: EnvSpec) -> EnvSpec:
+    """The spec as the jit key of a reset (the fields a reset does not depend on zeroed)."""
     return spec._replace(episode_steps=0)  # the episode length does not enter the computation: one compilation
 
 
-def _step_key(spec: EnvSpec) -> EnvSpec:
+def step_key(spec: EnvSpec) -> EnvSpec:
+    """The spec as the jit key of a step (the fields a step does not depend on zeroed)."""
     return spec._replace(episode_steps=0, pre_roll_ticks=0)
 
 
 def batched_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario):
     """reset_scenario over a leading scenario axis (constants shared), jitted."""
-    return _batched_reset(_reset_key(spec), scales, const, scenarios)
+    return _batched_reset(reset_key(spec), scales, const, scenarios)
 
 
 def batched_step(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, actions):
     """env_step over a leading scenario axis, jitted; observations come back float32, rewards float64."""
-    return _batched_step(_step_key(spec), scales, const, scenarios, states, actions)
+    return _batched_step(step_key(spec), scales, const, scenarios, states, actions)
 
 
 def select_reset(spec: EnvSpec, scales: Scales, const: Constants, scenarios: Scenario, states: EnvState, mask):
     """Lanes where `mask` is True restart (pre-roll) on `scenarios`; the others keep `states`."""
-    return _select_reset(_reset_key(spec), scales, const, scenarios, states, mask)
+    return _select_reset(reset_key(spec), scales, const, scenarios, states, mask)
 
 
 @partial(jax.jit, static_argnames=("spec",))

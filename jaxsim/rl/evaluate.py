@@ -153,10 +153,10 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
         sharding = _lane_sharding(len(rows))
         if sharding is not None:  # several JAX devices (XLA_FLAGS=--xla_force_host_platform_device_count=2)
             scen = jax.device_put(scen, sharding)
-        states = initial_states(core._step_key(spec), ss.constants, scen)
+        states = initial_states(core.step_key(spec), ss.constants, scen)
         a2 = jnp.zeros(len(rows))
         for n in segments:
-            states, s = run_segment(core._step_key(spec), scales, ss.constants, scen, states, layers, act, out, n,
+            states, s = run_segment(core.step_key(spec), scales, ss.constants, scen, states, layers, act, out, n,
                                     np.int32(engage), np.int32(pre))
             a2 = a2 + s
             if progress:

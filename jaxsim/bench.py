@@ -47,7 +47,6 @@ TARGET_SPEEDUP = 10.0  # JAX over the vectorised numpy step, same run
 # XLA_FLAGS (host devices, CPU code generation): jaxsim.runtime.xla_flags.
 
 
-
 class Timed:
     """One implementation at one (dtype, batch), ready to run: `run()` advances its scenarios by
     `ticks` controller periods and returns whether every one stayed finite; `info` goes into its

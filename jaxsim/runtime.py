@@ -50,6 +50,20 @@ def without_device_count(flags: str) -> str:
     return " ".join(f for f in flags.split() if not f.startswith(DEVICE_COUNT_FLAG))
 
 
+# XLA's own CPU thread pools down to one thread (a Dask worker is one core's worth of work); neither
+# flag changes the compiled arithmetic (the Dask tests compare with an in-process run without them).
+WORKER_XLA_THREAD_FLAGS = ("--xla_cpu_multi_thread_eigen=false", "intra_op_parallelism_threads=1")
+
+
+def worker_xla_flags(client_flags: str | None = None) -> str:
+    """XLA_FLAGS for a campaign's Dask worker: the client's (default: this process's) without its host
+    device count, with XLA's CPU threads limited to one (unless the client's flags say otherwise)."""
+    flags = os.environ.get("XLA_FLAGS", "") if client_flags is None else client_flags
+    kept = without_device_count(flags).split()
+    have = _names(kept)
+    return " ".join(kept + [f for f in WORKER_XLA_THREAD_FLAGS if f.split("=", 1)[0] not in have])
+
+
 def xla_flags(n_devices: int = 1, base: str | None = None) -> str:
     """XLA_FLAGS for a process with `n_devices` host (CPU) devices: `base` (default: this
     process's XLA_FLAGS) plus CPU_CODEGEN_FLAGS and, for n_devices > 1, the host device

@@ -16,9 +16,10 @@ import xarray as xr
 from conftest import run_campaign_from_text
 
 from jaxsim.campaign import load_spec, run_campaign
-from jaxsim.campaign.distributed import resolve_chunk_size, worker_xla_flags
+from jaxsim.campaign.distributed import resolve_chunk_size
 from jaxsim.campaign.layout import RESULTS, SUMMARY, chunk_path
 from jaxsim.campaign.plots import CDF, HEATMAP, INDEX, TRACES, ZENITH, spec_of, worst_traces
+from jaxsim.runtime import worker_xla_flags
 
 TINY = """
 name = "tiny"

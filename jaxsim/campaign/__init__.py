@@ -1,4 +1,4 @@
-"""Monte-Carlo campaigns over the sky and the friction (issue 4).
+"""Monte-Carlo campaigns over the sky and the friction.
 
     from jaxsim.campaign import load_spec, run_campaign
     result = run_campaign(load_spec(), "out/sky-sweep")      # the default sky sweep

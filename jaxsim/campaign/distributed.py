@@ -1,4 +1,4 @@
-"""Scale-out: a campaign's chunks on a Dask distributed cluster (issue 4, item 6).
+"""Scale-out: a campaign's chunks on a Dask distributed cluster.
 
     derot campaign --workers 2                 # a LocalCluster of 2 worker processes, here
     derot campaign --scheduler tcp://host:8786 # the workers of an existing cluster
@@ -21,7 +21,7 @@ Workers:
   interpreter: forking a process in which JAX runs deadlocks), and each imports JAX
   on its first task (plan and compilation are cached per process: one compilation per
   worker). Their environment: the client's, with XLA_FLAGS rewritten by
-  `worker_xla_flags` (one host device each: the worker is the unit of parallelism;
+  `jaxsim.runtime.worker_xla_flags` (one host device each: the worker is the unit of parallelism;
   the client's code-generation flags kept, so the compiled program is the client's;
   XLA's CPU thread pools at one thread) and one BLAS/OpenMP thread.
 - `--scheduler ADDRESS`: `distributed.Client(ADDRESS)`; the cluster's workers must run the
@@ -39,6 +39,7 @@ import os
 import time
 import uuid
 
+from ..runtime import worker_xla_flags
 from .layout import auto_chunk_size
 from .results import version_info
 from .runner import run_chunk
@@ -47,23 +48,8 @@ from .spec import CampaignError, CampaignSpec
 TASK_PREFIX = "derot-chunk"
 SCHEDULER_TIMEOUT = "20s"  # to connect to --scheduler
 CHUNKS_PER_WORKER = 2  # automatic chunk size: at least this many chunks per worker, if n allows
-DEVICE_FLAG = "--xla_force_host_platform_device_count"
 # One worker = one single-threaded process. Flags that only limit threads; none changes the code.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-# XLA's own CPU thread pools down to one thread (a worker is one core's worth of work); neither
-# flag changes the compiled arithmetic (the Dask tests compare with an in-process run without them).
-WORKER_XLA_THREAD_FLAGS = ("--xla_cpu_multi_thread_eigen=false", "intra_op_parallelism_threads=1")
-
-
-def worker_xla_flags(client_flags: str | None = None) -> str:
-    """XLA_FLAGS for a worker: the client's (default: this process's) without its host-device count,
-    with XLA's CPU threads limited to one (unless the client's flags say otherwise)."""
-    flags = os.environ.get("XLA_FLAGS", "") if client_flags is None else client_flags
-    kept = [f for f in flags.split() if not f.startswith(DEVICE_FLAG)]
-    kept += [f for f in WORKER_XLA_THREAD_FLAGS if f.split("=")[0] not in flags]
-    return " ".join(kept)
 
 
 def worker_environment(client_flags: str | None = None) -> dict[str, str]:

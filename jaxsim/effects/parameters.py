@@ -35,7 +35,7 @@ def effect_params(name: str, overrides: dict | None = None, structure: Structure
             kind = "a list" if p[key].ndim else "a number"
             raise EffectError(f"effect '{name}': parameter '{key}' must be {kind}")
         p[key] = arr
-    message = effect.check(p) if hasattr(effect, "check") else None
+    message = effect.check(p)
     if message:
         raise EffectError(f"effect '{name}': {message}")
     for key, spec in effect.parameters.items():

@@ -90,6 +90,30 @@ def test_path_variables_given_twice_or_twice_set_are_refused():
     assert [a.name for a in spec.space] == ["encoder_error.cos[0]", "encoder_error.cos[1]"]  # two elements: fine
 
 
+class _Band(Effect):
+    name = "test_band"
+    summary = "two parameters with a rule between them, for Effect.check on swept scenarios"
+    parameters = {"low": Param(0.0, "N m", "lower level"), "high": Param(0.0, "N m", "upper level")}
+
+    def check(self, p):
+        return "low must not exceed high" if p["low"] > p["high"] else None
+
+
+def test_swept_scenarios_pass_through_the_effects_own_check():
+    register(_Band())
+    try:
+        ok = parse_spec({"config": "micado", "n": 8, "space": {
+            "test_band.low": {"min": 0.0, "max": 1.0}, "test_band.high": 2.0}}, "t.toml")
+        assert _Band.name in make_plan(ok).model.effects
+        bad = parse_spec({"config": "micado", "n": 8, "space": {
+            "test_band.low": {"min": 0.0, "max": 3.0}, "test_band.high": 2.0}}, "t.toml")
+        with pytest.raises(CampaignError, match=r"space.test_band.high, space.test_band.low: scenario \d+: "
+                                                r"effect 'test_band': low must not exceed high"):
+            make_plan(bad)
+    finally:
+        unregister(_Band.name)
+
+
 def test_named_variables_reach_an_effect_a_path_variable_compiles_in():
     spec = parse_spec({"config": "micado", "n": 4, "space": {
         "backlash.width": {"min": 1e-5, "max": 5e-5}, "backlash_contact": {"values": [-1.0, 1.0]},

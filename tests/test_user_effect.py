@@ -130,19 +130,21 @@ def test_swept_by_its_parameter_path(unbalance, tmp_path_factory):
 
 
 def test_path_variables_are_checked(unbalance):
+    from jaxsim.campaign.scenarios import make_plan
     from jaxsim.campaign.spec import CampaignError, parse_spec
 
     base = {"config": "micado", "n": 4}
     bad = {
         f"{NAME}.amplitude[0]": "is a number, not an array",
         "encoder_error.cos": "name one element",
-        "encoder_error.cos[4]": "has 4 elements",
         f"{NAME}.mass": "has no parameter 'mass'",
         "nonexistent.width": "no effect 'nonexistent'",
     }
     for key, message in bad.items():
         with pytest.raises(CampaignError, match=message):
             parse_spec({**base, "space": {key: 1.0}}, "t.toml")
+    with pytest.raises(CampaignError, match=r"space.encoder_error.cos\[4\]: micado's encoder_error.cos has 4 elements"):
+        make_plan(parse_spec({**base, "space": {"encoder_error.cos[4]": 1e-6}}, "t.toml"))  # the configured length
     with pytest.raises(CampaignError, match=r"outside the allowed \[0.0, inf\]"):
         parse_spec({**base, "space": {f"{NAME}.amplitude": -1.0}}, "t.toml")
     with pytest.raises(CampaignError, match="sets backlash.width as space.backlash_width does"):

@@ -104,6 +104,34 @@ def compiled_effects(spec: CampaignSpec) -> dict[str, dict]:
     return effects
 
 
+def _check_path_scenarios(spec: CampaignSpec, params, effects, design: dict, origin: str) -> None:
+    """Each scenario's parameters of an effect moved by path variables through the effect's own check
+    (`Effect.check`: the rules across parameters, e.g. an increasing time profile), as make_model checks
+    a configuration's; the bounds were checked when the file was read."""
+    from ..effects import REGISTRY
+
+    moved: dict[str, list[str]] = {}
+    for name in path_variables(spec):
+        effect = variable(name).path[0]
+        if effect in effects and _active(spec, [name], variable(name).nominal):
+            moved.setdefault(effect, []).append(name)
+    for effect, names in moved.items():
+        base = {k: np.asarray(v, np.float64) for k, v in params["effects"][effect].items()}
+        rows = np.unique(np.stack([design[n] for n in names], axis=-1), axis=0, return_index=True)[1]
+        for s in sorted(rows):
+            p = {k: v.copy() for k, v in base.items()}
+            for n in names:
+                _, param, index = variable(n).path
+                if index is None:
+                    p[param] = np.asarray(design[n][s])
+                else:
+                    p[param][index] = design[n][s]
+            message = REGISTRY[effect].check(p)
+            if message:
+                raise CampaignError(f"{origin}: space.{', space.'.join(names)}: scenario {s}: effect '{effect}': "
+                                    f"{message}")
+
+
 def ticks(seconds: float, dt: float, key: str, origin: str) -> int:
     n = round(seconds / dt)
     if abs(n * dt - seconds) > 1e-9 * max(1.0, seconds):
@@ -145,6 +173,7 @@ def make_plan(spec: CampaignSpec) -> Plan:
     n_pre = ticks(spec.pre_roll, model.dt, "pre_roll", origin)
     n_exp = ticks(spec.exposure, model.dt, "exposure", origin)
     design = sample_design(spec)
+    _check_path_scenarios(spec, params, model.effects, design, origin)
     fc = params["friction"]["coulomb"] * design["coulomb_scale"]
     fs = params["friction"]["stiction"] * design["stiction_scale"]
     bad = np.nonzero(fc > fs)[0]

@@ -139,10 +139,10 @@ def path_variable(name: str) -> Variable | str:
         if index is None:
             return (f"{effect}.{param} is an array of {len(default)}: name one element, "
                     f"{effect}.{param}[0] .. [{len(default) - 1}]")
+        # The configuration's array may be longer than the default (a fitted time profile): the index is
+        # checked against it when the campaign is planned; past the default, the last element is the nominal.
         i = int(index)
-        if i >= len(default):
-            return f"{effect}.{param} has {len(default)} elements (index 0 .. {len(default) - 1}), got [{i}]"
-        nominal = float(default[i])
+        nominal = float(default[min(i, len(default) - 1)])
     else:
         if index is not None:
             return f"{effect}.{param} is a number, not an array"

@@ -246,7 +246,8 @@ class ClosedLoop:
         )
         return Carry(s, cstate_next, r0, acc_next, ref_after, anchor), out
 
-    def run(self, key, carry: Carry, first_tick, n_ticks: int, record: bool = True, tau_extra=None):
+    def run(self, key, carry: Carry, first_tick, n_ticks: int, record: bool = True, tau_extra=None,
+            aligned: bool | None = None):
         """Advance by `n_ticks` (static) periods from `carry` at tick index `first_tick`, the sensor noise of
         tick k drawn under `key` (`tick_noise`) and `tau_extra` (N m, motor shaft; None: none) held.
 
@@ -256,7 +257,9 @@ class ClosedLoop:
         computed in other fused kernels), and bit for bit when every call starts on a multiple of
         NOISE_CHUNK ticks (the default campaign's segments do; a campaign whose pre-roll is not a
         multiple of NOISE_CHUNK ms has its exposure's chunks start between anchors: the general form,
-        two anchor evaluations per chunk instead of one)."""
+        two anchor evaluations per chunk instead of one). `aligned` (static): True, the caller knows
+        that first_tick is a multiple of NOISE_CHUNK; False, that it is not; None, decided per chunk
+        at run time (both forms compiled)."""
         model, dtype = self.model, self.dtype
 
         def tick(carry, x):
@@ -273,7 +276,7 @@ class ClosedLoop:
             noise = jax.vmap(lambda k: tick_noise(model, key, k, dtype))(ks)
             if not self.smooth:
                 return jax.lax.scan(tick, carry, (ks, noise, None))
-            refs, next_anchor = self._references(carry, ks)
+            refs, next_anchor = self._references(carry, ks, aligned)
             carry, outs = jax.lax.scan(tick, carry, (ks, noise, refs))
             return carry._replace(anchor=next_anchor(carry)), outs
 
@@ -290,7 +293,7 @@ class ClosedLoop:
         return carry, parts[0]
 
 
-    def _references(self, carry: Carry, ks):
+    def _references(self, carry: Carry, ks, aligned_start: bool | None = None):
         """The references a chunk of ticks `ks` (consecutive, at most NOISE_CHUNK) hands on to the next tick,
         at ticks j = ks + 2, and a function of the carry after the chunk giving the carry's next anchor.
 
@@ -336,9 +339,11 @@ class ClosedLoop:
             anchor = Reference(*(jnp.where(crossed, y, x) for x, y in zip(a0, a1, strict=True)))
             return refs, anchor
 
-        if n < C:
+        if n < C or aligned_start is False:
             refs, anchor = any_start(carry)
             return refs, lambda after: anchor
+        if aligned_start:  # the caller's word: every whole chunk of this call starts on an anchor
+            return aligned(carry), lambda after: after.ref_next
         # A whole chunk: the aligned form, computed outside the cond (inside a branch XLA would fuse it
         # otherwise, and round it otherwise), replaced by the general one where the chunk does not start on
         # an anchor. The next
@@ -360,15 +365,16 @@ def initial_carry(model, params: dict, profile: str, profile_p: dict) -> Carry:
     return ClosedLoop(model, params, profile, profile_p).initial()
 
 
-@partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record"))
+@partial(jax.jit, static_argnames=("model", "profile", "n_ticks", "record", "aligned"))
 def run_ticks(model, params: dict, profile: str, profile_p: dict, key, carry: Carry, first_tick, n_ticks: int,
-              record: bool = True):
-    """`ClosedLoop(model, params, profile, profile_p).run(key, carry, first_tick, n_ticks, record)`, jitted."""
-    return ClosedLoop(model, params, profile, profile_p).run(key, carry, first_tick, n_ticks, record)
+              record: bool = True, aligned: bool | None = None):
+    """`ClosedLoop(model, params, profile, profile_p).run(key, carry, first_tick, n_ticks, record, aligned=aligned)`,
+    jitted."""
+    return ClosedLoop(model, params, profile, profile_p).run(key, carry, first_tick, n_ticks, record, aligned=aligned)
 
 
 def simulate(model, params: dict, profile: str, profile_p: dict, key, n_ticks: int, record: bool = True):
     """Run `n_ticks` controller periods from rest: a `Trace` (record) or a `Summary`."""
     carry = initial_carry(model, params, profile, profile_p)
-    carry, outs = run_ticks(model, params, profile, profile_p, key, carry, 0, n_ticks, record)
+    carry, outs = run_ticks(model, params, profile, profile_p, key, carry, 0, n_ticks, record, aligned=True)
     return outs if record else carry.summary

@@ -95,11 +95,12 @@ def _jitted():
             return initial_carry(model, merge(const, v), PROFILE, {**pp_const, **ppv})
         return jax.vmap(one)(varying, pp_var)
 
-    @partial(jax.jit, static_argnames=("model", "n_ticks"))
-    def advance(model, const, varying, pp_const, pp_var, keys, carry, first_tick, n_ticks):
+    @partial(jax.jit, static_argnames=("model", "n_ticks", "aligned"))
+    def advance(model, const, varying, pp_const, pp_var, keys, carry, first_tick, n_ticks, aligned):
+        # aligned: the segment starts on a reference anchor (jaxsim.simulate.ClosedLoop.run), known here
         def one(v, ppv, key, c):
             return run_ticks(model, merge(const, v), PROFILE, {**pp_const, **ppv}, key, c, first_tick, n_ticks,
-                             False)[0]
+                             False, aligned=aligned)[0]
         return jax.vmap(one)(varying, pp_var, keys, carry)
 
     @jax.jit
@@ -206,6 +207,8 @@ def _run_round(plan, pairs, progress) -> None:
     """Blocks on their devices, concurrently (JAX dispatches asynchronously): segment by segment."""
     import jax
 
+    from ..simulate import NOISE_CHUNK
+
     fns = _jitted()
     model = plan.model
     total_ticks = plan.n_pre + plan.n_exp
@@ -214,10 +217,14 @@ def _run_round(plan, pairs, progress) -> None:
         varying, pp_var, keys = scenario_inputs(plan, block.lane_ids, substitute=~block.sim)
         args = jax.device_put((plan.params, varying, profile_constants(plan.spec), pp_var, keys), device)
         state.append([block, args, fns["start"](model, *args[:4])])
-    for first, n_ticks, restart in segments(plan.n_pre, plan.n_exp):
+    parts = segments(plan.n_pre, plan.n_exp)
+    # Every segment on a reference anchor (the default campaign): the aligned form alone; else one program
+    # that decides per chunk (one compilation for every segment either way).
+    aligned = True if all(first % NOISE_CHUNK == 0 for first, _, _ in parts) else None
+    for first, n_ticks, restart in parts:
         for st in state:
             carry = fns["restart"](st[2]) if restart else st[2]
-            st[2] = fns["advance"](model, *st[1], carry, np.int32(first), n_ticks)
+            st[2] = fns["advance"](model, *st[1], carry, np.int32(first), n_ticks, aligned)
         if progress:
             jax.block_until_ready([st[2] for st in state])
             progress(sum(float(st[0].sim.sum()) for st in state) * n_ticks / total_ticks)

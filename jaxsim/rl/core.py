@@ -204,39 +204,30 @@ def reward(scales: Scales, mean_error2, action) -> jnp.ndarray:
     return jnp.where(jnp.isfinite(r), r, -1e6)
 
 
-def advance(loop, key, carry, first_tick, tau, n_ticks: int):
+def advance(loop, key, carry, first_tick, tau, n_ticks: int, aligned: bool | None = None):
     """`n_ticks` ticks of the closed loop `loop` (`scenario_loop`) from `carry` with the external torque
     `tau` (N m, motor shaft) held: `ClosedLoop.run`, the campaign's road, with its sensor noise and
     reference schedule.
 
     Returns (carry, last Row, sum of e^2 over the ticks in rad^2)."""
     tau = jnp.asarray(tau, loop.dtype)
-    carry, out = loop.run(key, carry, first_tick, n_ticks, record=True, tau_extra=tau)
-    s2 = jnp.zeros((), loop.dtype)
-    for i in range(n_ticks):  # in tick order (n_ticks is a handful)
-        s2 = s2 + out.encoder_error[i] ** 2
+    carry, out = loop.run(key, carry, first_tick, n_ticks, record=True, tau_extra=tau, aligned=aligned)
+    if n_ticks <= 16:  # a step: summed in tick order
+        s2 = jnp.zeros((), loop.dtype)
+        for i in range(n_ticks):
+            s2 = s2 + out.encoder_error[i] ** 2
+    else:  # a pre-roll (its sum is not used)
+        s2 = jnp.sum(out.encoder_error**2)
     row = Row(out.encoder_error[-1], out.omega_ref[-1], out.alpha_ref[-1], out.theta_ref[-1], out.omega_motor[-1],
               out.tau_command[-1] - tau)
     return carry, row, s2
 
 
 def reset_scenario(spec: EnvSpec, scales: Scales, const: Constants, scenario: Scenario):
-    """From rest on the track: the classical loop alone for the pre-roll. Returns (state, observation).
-
-    The pre-roll runs as zero-action steps of `ticks_per_step` ticks (and the remainder), the calls the
-    evaluation (jaxsim.rl.evaluate) makes before its policy engages: the same numbers, bit for bit."""
+    """From rest on the track: the classical loop alone for the pre-roll (one call from tick 0, on a
+    reference anchor). Returns (state, observation)."""
     loop = scenario_loop(spec, const, scenario)
-    n_steps, rest = divmod(spec.pre_roll_ticks, spec.ticks_per_step)
-    zero = jnp.zeros((), loop.dtype)
-
-    def step(c, k):
-        carry, row, _ = advance(loop, scenario.key, c[0], k, 0.0, spec.ticks_per_step)
-        return (carry, row), None
-
-    (carry, row), _ = jax.lax.scan(step, (loop.initial(), Row(*([zero] * 6))),
-                                   jnp.arange(n_steps, dtype=jnp.int32) * spec.ticks_per_step)
-    if rest:
-        carry, row, _ = advance(loop, scenario.key, carry, n_steps * spec.ticks_per_step, 0.0, rest)
+    carry, row, _ = advance(loop, scenario.key, loop.initial(), 0, 0.0, spec.pre_roll_ticks, aligned=True)
     state = EnvState(carry, jnp.asarray(spec.pre_roll_ticks, jnp.int32), jnp.zeros((), jnp.int32), row)
     return state, observe(scales, loop.ratio, row)
 

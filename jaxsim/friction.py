@@ -70,9 +70,9 @@ def phi_psi_em1(x, xp=jnp):
     small_phi, small_psi = x < 1e-6, x < 1e-3
     r = 1.0 / xp.where(small_phi, 1.0, x)
     x2 = x * x
-    phi = xp.where(small_phi, 1.0 - 0.5 * x + x2 * (1.0 / 6.0), -em1 * r)
-    psi = xp.where(small_psi, 0.5 - x * (1.0 / 6.0) + x2 * (1.0 / 24.0), (1.0 - phi) * r)
-    return phi, psi, em1
+    w_phi = xp.where(small_phi, 1.0 - 0.5 * x + x2 * (1.0 / 6.0), -em1 * r)
+    psi = xp.where(small_psi, 0.5 - x * (1.0 / 6.0) + x2 * (1.0 / 24.0), (1.0 - w_phi) * r)
+    return w_phi, psi, em1
 
 
 class BristleStep:

@@ -2,7 +2,7 @@
 
     model, params = make_model(load_config("micado"))
     params.dtype                      # float64 (float32 after cast_params)
-    params.section("friction")        # the configuration's [friction], SI values
+    params["friction"]                # the configuration's [friction], SI values
     params.effects["backlash"]        # an added effect's parameters
     params.derived.feedforward_inertia
 
@@ -57,12 +57,6 @@ class Params(Mapping):
         import jax.numpy as jnp
 
         return jnp.result_type(self.sections["load"]["inertia"])
-
-    def section(self, name: str) -> dict:
-        return self.sections[name]
-
-    def has(self, section: str) -> bool:
-        return section in self.sections
 
     def replace(self, effects: dict | None = None, derived: Derived | None = None, **sections) -> Params:
         """A copy with sections, the effects or the derived values replaced."""

@@ -49,6 +49,14 @@ def _imports(tree: ast.AST):
         stack.extend(ast.iter_child_nodes(node))
 
 
+def from_base(node: ast.ImportFrom, package: str) -> str:
+    """The module a `from ... import` names, relative imports resolved against `package`."""
+    if not node.level:
+        return node.module or ""
+    parts = package.split(".")
+    return ".".join(parts[:len(parts) - (node.level - 1)] + ([node.module] if node.module else []))
+
+
 def import_edges(modules: dict[str, Path]) -> dict[str, dict[str, list[int]]]:
     """{importer: {imported: [line, ...]}} between modules of `modules`."""
     edges: dict[str, dict[str, list[int]]] = defaultdict(lambda: defaultdict(list))  # lines in order of the walk
@@ -60,12 +68,7 @@ def import_edges(modules: dict[str, Path]) -> dict[str, dict[str, list[int]]]:
             if isinstance(node, ast.Import):
                 targets = [alias.name for alias in node.names]
             else:
-                if node.level:
-                    base = package.split(".")
-                    base = base[:len(base) - (node.level - 1)]
-                    base = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    base = node.module
+                base = from_base(node, package)
                 for alias in node.names:
                     sub = f"{base}.{alias.name}"
                     targets.append(sub if sub in modules else base)
@@ -173,11 +176,7 @@ def test_no_private_names_cross_module_boundaries():
         for node in _imports(tree):
             if not isinstance(node, ast.ImportFrom):
                 continue
-            if node.level:
-                base = package.split(".")
-                base = ".".join(base[:len(base) - (node.level - 1)] + ([node.module] if node.module else []))
-            else:
-                base = node.module or ""
+            base = from_base(node, package)
             if base.split(".")[0] not in PACKAGES:
                 continue
             for alias in node.names:
@@ -189,9 +188,7 @@ def test_no_private_names_cross_module_boundaries():
             if isinstance(node, ast.Import):
                 bound |= {a.asname for a in node.names if a.asname and a.name in modules}
             else:
-                base = package.split(".")
-                base = ".".join(base[:len(base) - (node.level - 1)] + ([node.module] if node.module else [])) \
-                    if node.level else (node.module or "")
+                base = from_base(node, package)
                 bound |= {a.asname or a.name for a in node.names if f"{base}.{a.name}" in modules}
         for node in ast.walk(tree):
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in bound

@@ -72,11 +72,11 @@ def _active(spec: CampaignSpec, names, neutral: float) -> bool:
     return any(spec.axis(n).kind != "fixed" or spec.axis(n).value != neutral for n in names)
 
 
-# The named variables that switch an effect on (away from their neutral value), and that neutral value.
+# The named variables that switch an effect on, away from their neutral value (VARIABLES' nominal).
 _SWITCHES = {
-    "position_friction": ([f"position_friction_amplitude_{k}" for k in HARMONICS], 0.0),
-    "backlash": (["backlash_width"], 0.0),
-    "friction_scale": (["friction_factor"], 1.0),
+    "position_friction": [f"position_friction_amplitude_{k}" for k in HARMONICS],
+    "backlash": ["backlash_width"],
+    "friction_scale": ["friction_factor"],
 }
 # Named variables that set one leaf of an effect switched on otherwise (by a path variable or the
 # configuration's own [effects.*] table): applied when listed in [space].
@@ -84,8 +84,7 @@ _DEPENDENT = {"backlash_contact": ("backlash", "initial_contact")}
 
 
 def _named_active(spec: CampaignSpec, effect: str) -> bool:
-    names, neutral = _SWITCHES[effect]
-    return _active(spec, names, neutral)
+    return any(_active(spec, [name], VARIABLES[name].nominal) for name in _SWITCHES[effect])
 
 
 def path_variables(spec: CampaignSpec) -> list[str]:

@@ -47,6 +47,7 @@ OBSERVATION: tuple[tuple[str, str, str], ...] = (
 OBS_BOUND = 10.0  # scaled quantities are clipped to +-OBS_BOUND (sin/cos lie in [-1, 1])
 OBS_LOW = np.array([-OBS_BOUND] * 4 + [-1.0, -1.0] + [-OBS_BOUND] * 2, np.float32)
 OBS_HIGH = -OBS_LOW
+SEQUENTIAL_SUM_TICKS = 16  # advance sums e^2 tick by tick (unrolled) up to this many ticks (a step: 5)
 RUNAWAY_ARCSEC = 3600.0  # |e| beyond this (1 deg), or a non-finite state, terminates the episode
 
 # Defaults (docs/rl.md explains each choice)
@@ -212,11 +213,11 @@ def advance(loop, key, carry, first_tick, tau, n_ticks: int, aligned: bool | Non
     Returns (carry, last Row, sum of e^2 over the ticks in rad^2)."""
     tau = jnp.asarray(tau, loop.dtype)
     carry, out = loop.run(key, carry, first_tick, n_ticks, record=True, tau_extra=tau, aligned=aligned)
-    if n_ticks <= 16:  # a step: summed in tick order
+    if n_ticks <= SEQUENTIAL_SUM_TICKS:  # a step: summed in tick order, unrolled
         s2 = jnp.zeros((), loop.dtype)
         for i in range(n_ticks):
             s2 = s2 + out.encoder_error[i] ** 2
-    else:  # a pre-roll (its sum is not used)
+    else:  # a long pre-roll (its sum is not used): not thousands of unrolled adds
         s2 = jnp.sum(out.encoder_error**2)
     row = Row(out.encoder_error[-1], out.omega_ref[-1], out.alpha_ref[-1], out.theta_ref[-1], out.omega_motor[-1],
               out.tau_command[-1] - tau)

@@ -44,7 +44,9 @@ class Mechanics(NamedTuple):
     r: jnp.ndarray  # (n,) rigid-body motion per rad of bearing angle
     mesh: jnp.ndarray  # (n,) mesh twist = mesh . q (zeros without transmission), rad at HD output
     motor: jnp.ndarray  # (n,) motor shaft angle = motor . q, rad
-    gear: jnp.ndarray  # (n,) gear wheel (GC) angle selector
+    gear: jnp.ndarray  # (n,) gear wheel (GC) angle selector: the cryostat, which the GC carries
+    support: jnp.ndarray  # (n,) bearing outer ring (BF) angle selector, the support twist (zeros without [support])
+    cold: jnp.ndarray  # (n,) cold structure (I) angle selector (the GC's without [cold_structure])
     ratio: jnp.ndarray  # () total ratio N = N1 N2: bearing-referred torque = N tau_m
     n2: jnp.ndarray  # () pinion-to-gear ratio Z_G/Z_P (1 without transmission)
     stiffness_mesh: jnp.ndarray  # () k_HD (0 without transmission)
@@ -115,6 +117,8 @@ def build_mechanics(structure: Structure, p: dict) -> Mechanics:
         ratio = jnp.asarray(1.0, dtype)
         k_mesh = jnp.asarray(0.0, dtype)
     b = e[gc]
+    support = jnp.zeros(n, dtype)
+    cold = e[gc]
     if structure.has_support:
         bf = structure.index("BF")
         sp = p["support"]
@@ -122,6 +126,7 @@ def build_mechanics(structure: Structure, p: dict) -> Mechanics:
         K = K + sp["stiffness"] * jnp.outer(e[bf], e[bf])
         D = D + sp["damping"] * jnp.outer(e[bf], e[bf])
         b = e[gc] - e[bf]
+        support = e[bf]
     if structure.has_cold_structure:
         i = structure.index("I")
         cs = p["cold_structure"]
@@ -130,7 +135,8 @@ def build_mechanics(structure: Structure, p: dict) -> Mechanics:
         K = K + cs["stiffness"] * jnp.outer(rel, rel)
         D = D + cs["damping"] * jnp.outer(rel, rel)
         r = r + e[i]
-    return Mechanics(M=M, D=D, K=K, B=B, b=b, r=r, mesh=mesh, motor=motor_row, gear=e[gc],
+        cold = e[i]
+    return Mechanics(M=M, D=D, K=K, B=B, b=b, r=r, mesh=mesh, motor=motor_row, gear=e[gc], support=support, cold=cold,
                      ratio=jnp.asarray(ratio), n2=jnp.asarray(n2), stiffness_mesh=jnp.asarray(k_mesh))
 
 

@@ -210,6 +210,9 @@ class Measurement(NamedTuple):
     position_error: jnp.ndarray  # theta_ref - band encoder reading, rad
     motor_offset: jnp.ndarray  # motor encoder reading - N theta_ref, rad (motor shaft)
     torque: jnp.ndarray  # measured motor torque, N m
+    # Band-encoder reading error of the effects (encoder_error), rad: noise-free reading minus the true bearing
+    # angle (the error budget's graduation term, jaxsim.simulate.Summary); the controller does not read it.
+    graduation: jnp.ndarray = 0.0
 
 
 def _mod(x, step):
@@ -229,12 +232,21 @@ def _quantise(offset, value, step):
     return jnp.where(step > 0, q, value)
 
 
-def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t, noise) -> Measurement:
-    """Band encoder, motor encoder and torque sensor; `noise` = 2 standard normals."""
+def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t, noise,
+            one=None) -> Measurement:
+    """Band encoder, motor encoder and torque sensor; `noise` = 2 standard normals. `one`: the tick's
+    runtime 1.0 (fastmath.stored), to store the effects' reading error once (its sin/cos would otherwise be
+    recomputed in each of the reading's many consumers)."""
     mech = integ.mech
     sensors = params["sensors"]
     ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
-    reading = Active(model, params).encoder_error(ctx, dot(mech.b, state.dq))  # band encoder minus theta_ref
+    bearing = dot(mech.b, state.dq)
+    active = Active(model, params)
+    if active.with_hook("encoder_error"):
+        graduation = stored(active.encoder_error(ctx, bearing) - bearing, one)
+        reading = bearing + graduation  # band encoder minus theta_ref
+    else:
+        graduation, reading = jnp.zeros_like(bearing), bearing
     torque = state.tau
     if model.noise:
         reading = reading + sensors["encoder_noise"] * noise[0]
@@ -245,4 +257,4 @@ def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Refe
     step_m = jnp.where(counts > 0, 2 * jnp.pi / jnp.where(counts > 0, counts, 1.0), 0.0)
     motor_abs_ref = mech.ratio * ref.theta
     motor = _quantise(_mod(motor_abs_ref, jnp.where(step_m > 0, step_m, 1.0)), dot(mech.motor, state.dq), step_m)
-    return Measurement(position_error=-reading, motor_offset=motor, torque=torque)
+    return Measurement(position_error=-reading, motor_offset=motor, torque=torque, graduation=graduation)

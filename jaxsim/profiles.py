@@ -10,7 +10,10 @@ returns (theta, omega, alpha) with forward-mode derivatives, so any new profile
 - reversal:       theta(t) = amplitude (sin(2 pi t / period + phase) - sin(phase)): velocity reversals
 - chirp:          theta(t) = amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 duration)))
 - field:          the Nasmyth-A field rotation of a target (jaxsim.trajectory):
-                  theta(t) = F_N(dec, ha + OMEGA_EARTH t) - F_N(dec, ha)
+                  theta(t) = F_N(dec, ha + OMEGA_EARTH t) - F_N(dec, ha) + slew(t),
+                  slew(t) = slew_angle (1 - s(t / slew_duration)), s(u) = 10u^3 - 15u^4 + 6u^5 on [0, 1]:
+                  a start `slew_angle` off the track, onto it by a minimum-jerk move (zero rate and
+                  acceleration at both ends; peak rate 1.875 slew_angle / slew_duration)
 
 float64 as the rest of jaxsim: once `jaxsim.enable_x64()` (or `make_model`) has run; see
 jaxsim/runtime.py.
@@ -47,9 +50,16 @@ def _chirp(p, t):
 
 
 def _field(p, t):
-    return field_rotation_track(p["dec"], p["ha"], t, refraction_weight=p["refraction"],
-                                pressure_hpa=p["pressure"], temperature_c=p["temperature"],
-                                constants=p.get(_FIELD_CONSTANTS))
+    track = field_rotation_track(p["dec"], p["ha"], t, refraction_weight=p["refraction"],
+                                 pressure_hpa=p["pressure"], temperature_c=p["temperature"],
+                                 constants=p.get(_FIELD_CONSTANTS))
+    if "slew_angle" not in p:
+        return track
+    d = p["slew_duration"]
+    u = jnp.clip(t / jnp.where(d > 0, d, 1.0), 0.0, 1.0)
+    u = jnp.where(d > 0, u, 1.0)
+    done = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+    return track + p["slew_angle"] * (1.0 - done)
 
 
 _FIELD_CONSTANTS = "_track"  # key of the per-track constants `prepare` adds
@@ -106,6 +116,8 @@ PROFILES = {
         "refraction": (0.0, "1", "1: use the apparent (refracted) altitude"),
         "pressure": (750.0, "hPa", "air pressure for the refraction"),
         "temperature": (10.0, "degC", "air temperature for the refraction"),
+        "slew_angle": (0.0, "rad", "start this far off the track (at rest) and slew onto it"),
+        "slew_duration": (0.0, "s", "duration of that minimum-jerk slew (0: no slew)"),
     }),
 }
 

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 from jax.extend.random import threefry_2x32
 
+from . import ARCSEC
 from .controller import ControllerState, controller_step, initial_controller_state
 from .fastmath import runtime_one, stored
 from .mechanics import dot
@@ -54,10 +55,68 @@ class Trace(NamedTuple):
     friction: jnp.ndarray  # N m, true bearing friction (mean over the last substep)
     velocity: jnp.ndarray  # rad/s, true bearing relative velocity
     ratio: jnp.ndarray  # () total gear ratio N (motor angle = N theta_bearing)
+    cold_error: jnp.ndarray  # rad, theta_ref - true cold-structure (I) angle vs ground (= instrument_error without I)
+    servo_error: jnp.ndarray  # rad, theta_ref - noise-free band-encoder reading (the loop's own error)
+    support_twist: jnp.ndarray  # rad, minus the bearing outer ring's (BF's) angle vs ground
+    graduation_error: jnp.ndarray  # rad, band-encoder reading error of the effects (encoder_error)
+
+
+class Moments(NamedTuple):
+    """Running moments and extremes of one error signal (rad) over the ticks since the last restart.
+
+    The sums are of x - shift, with shift the signal's first value: the rms about the mean stays
+    exact where a steady offset (the support twist, ~1 arcsec) dwarfs the variation (0.01 arcsec),
+    in float32 too."""
+
+    shift: jnp.ndarray  # rad, the first tick's value
+    sum: jnp.ndarray  # rad, sum of (x - shift)
+    sum2: jnp.ndarray  # rad^2, sum of (x - shift)^2
+    max: jnp.ndarray  # rad
+    min: jnp.ndarray  # rad
+
+
+# The error signals a Summary follows (docs/campaigns.md, "What is judged"), each theta_ref-referred (rad):
+# cryostat = servo + graduation + support_twist; cold_structure = cryostat + cold_deflection;
+# encoder error (what the loop sees) = servo + sensor_noise.
+ERROR_SIGNALS = {
+    "cryostat": "preset track minus the cryostat's (GC's) angle against the ground, support twist included "
+                "(the seed's requirement, 3.1; Trace.instrument_error)",
+    "cold_structure": "preset track minus the cold structure's (I's) angle against the ground (the cryostat's "
+                      "without [cold_structure])",
+    "servo": "preset track minus the noise-free band-encoder reading: the loop's own error (Trace.servo_error)",
+    "support_twist": "minus the bearing outer ring's (BF's) angle against the ground: the support's twist "
+                     "under the friction and drive torques (zero without [support])",
+    "cold_deflection": "cryostat (GC) minus cold structure (I) angle: the cold structure's deflection",
+    "graduation": "band-encoder reading error of the effects (encoder_error: graduation, eccentricity), which "
+                  "the loop servoes into the bearing",
+    "sensor_noise": "encoder error minus servo error: the band encoder's noise and quantisation",
+}
+
+
+def update_moments(m: Moments, x, first) -> Moments:
+    """`m` after one more value x; `first`: x is the first value since the restart (it becomes the shift)."""
+    shift = jnp.where(first, x, m.shift)
+    d = x - shift
+    return Moments(shift, m.sum + d, m.sum2 + d * d, jnp.maximum(m.max, x), jnp.minimum(m.min, x))
+
+
+def moments_stats(m: Moments, n) -> dict:
+    """{mean, std (rms about the mean), rms, ptv, max_abs} of the signal in rad (numpy, any batch shape)."""
+    import numpy as np
+
+    n = np.maximum(np.asarray(n, np.float64), 1.0)
+    shift, s1, s2 = (np.asarray(x, np.float64) for x in (m.shift, m.sum, m.sum2))
+    hi, lo = np.asarray(m.max, np.float64), np.asarray(m.min, np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = s1 / n
+        var = np.maximum(s2 / n - d * d, 0.0)
+        mean = shift + d
+        return {"mean": mean, "std": np.sqrt(var), "rms": np.sqrt(var + mean * mean), "ptv": hi - lo,
+                "max_abs": np.maximum(np.abs(hi), np.abs(lo))}
 
 
 class Summary(NamedTuple):
-    """Running statistics of the encoder error (theta_ref - reading) over the ticks."""
+    """Running statistics over the ticks: the encoder error (theta_ref - reading) and ERROR_SIGNALS."""
 
     n: jnp.ndarray
     sum_error: jnp.ndarray  # rad
@@ -67,14 +126,17 @@ class Summary(NamedTuple):
     max_abs_instrument_error: jnp.ndarray  # rad
     max_abs_torque: jnp.ndarray  # N m (command)
     finite: jnp.ndarray  # bool
-    # The true instrument error (theta_ref - instrument angle, support twist included) and the drive's
-    # peaks, for campaigns (jaxsim.campaign): moments and extremes like the encoder error's above.
-    sum_instrument_error: jnp.ndarray  # rad
-    sum_instrument_error2: jnp.ndarray  # rad^2
-    max_instrument_error: jnp.ndarray  # rad
-    min_instrument_error: jnp.ndarray  # rad
+    # The drive's peaks, for campaigns (jaxsim.campaign).
     max_abs_velocity: jnp.ndarray  # rad/s, true bearing relative velocity
     n_saturated: jnp.ndarray  # ticks with the torque command at the motor's limit (torque_max)
+    signals: dict  # {ERROR_SIGNALS name: Moments}
+    # The last tick (counted from 1 since the restart; 0: none) whose |servo error| exceeded SETTLE_BAND:
+    # a slew's settle time (jaxsim.campaign). The servo error, not the cryostat's: the steady support twist
+    # (T_f / k_S, over 2 arcsec at 4x friction) is an offset the loop cannot and need not settle.
+    last_unsettled: jnp.ndarray
+
+
+SETTLE_BAND = 2.0 * ARCSEC  # rad: 2 arcsec, the requirement's rms (seed Table 2)
 
 
 def initial_summary(dtype) -> Summary:
@@ -82,7 +144,8 @@ def initial_summary(dtype) -> Summary:
     zero = jnp.zeros((), dtype)
     low, high = jnp.full((), -jnp.inf, dtype), jnp.full((), jnp.inf, dtype)
     count = jnp.zeros((), jnp.int32)
-    return Summary(count, zero, zero, low, high, zero, zero, jnp.ones((), bool), zero, zero, low, high, zero, count)
+    signals = {name: Moments(zero, zero, zero, low, high) for name in ERROR_SIGNALS}
+    return Summary(count, zero, zero, low, high, zero, zero, jnp.ones((), bool), zero, count, signals, count)
 
 
 NOISE_CHUNK = 16  # ticks whose sensor noise (and, for smooth profiles, reference) run_ticks prepares at once
@@ -191,7 +254,10 @@ class ClosedLoop:
         mech = integ.mech
         state, cstate, ref, acc, ref_end, anchor = carry
         t = jnp.asarray(k).astype(dtype) * T
-        meas = measure(model, params, integ, state, ref, t, noise)
+        # The substeps' much-used values are stored once (fastmath.stored; XLA on CPU would recompute them in
+        # each consumer), the interpolated references and the encoder reading's effects among them (`one`).
+        one = runtime_one(t)
+        meas = measure(model, params, integ, state, ref, t, noise, one)
         cstate_next, tau_cmd = controller_step(model, params, cstate, meas, ref, mech.ratio, tau_extra)
         s = state
         r0 = ref
@@ -204,9 +270,6 @@ class ClosedLoop:
         # Friction levels of the slowly varying effects (position, time): once per period.
         tick_levels = tick_friction_levels(model, params, integ, state, ref, t)
         bristle = None  # the first substep's predictor evaluates the friction at v_n
-        # The interpolated references are used all over the substeps: stored once (fastmath.stored; XLA on
-        # CPU would recompute them in each consumer), as are the substeps' own much-used values (`one`).
-        one = runtime_one(t)
         for j in range(model.substeps):
             t0 = t + j * integ.h
             last = j == model.substeps - 1
@@ -218,14 +281,22 @@ class ClosedLoop:
         encoder_error = meas.position_error
         bearing_error = -(dot(mech.b, state.dq))
         instrument_error = -(dot(mech.gear, state.dq))
+        cold_error = -(dot(mech.cold, state.dq))
+        servo_error = bearing_error - meas.graduation
+        support_twist = -(dot(mech.support, state.dq))
         if record:
             omega_motor = (mech.ratio * 0.5 * (ref.omega + cstate.omega_ref)
                            + (meas.motor_offset - cstate.motor_offset) / T)
             out = Trace(t, ref.theta, ref.omega, ref.alpha, encoder_error, bearing_error, instrument_error,
                         meas.motor_offset, omega_motor, meas.torque, tau_cmd, friction,
-                        ref.omega + dot(mech.b, state.dp), mech.ratio)
+                        ref.omega + dot(mech.b, state.dp), mech.ratio, cold_error, servo_error, support_twist,
+                        meas.graduation)
         else:
             out = None
+        first = acc.n == 0
+        values = {"cryostat": instrument_error, "cold_structure": cold_error, "servo": servo_error,
+                  "support_twist": support_twist, "cold_deflection": cold_error - instrument_error,
+                  "graduation": meas.graduation, "sensor_noise": encoder_error - servo_error}
         acc_next = Summary(
             n=acc.n + 1,
             sum_error=acc.sum_error + encoder_error,
@@ -237,12 +308,10 @@ class ClosedLoop:
             # isfinite of the sum of the angles: NaN and inf propagate through it, and it stays elementwise
             # (jnp.all over the n angles would be a reduction kernel per tick).
             finite=acc.finite & jnp.isfinite(encoder_error) & jnp.isfinite(dot(jnp.ones_like(mech.b), s.dq)),
-            sum_instrument_error=acc.sum_instrument_error + instrument_error,
-            sum_instrument_error2=acc.sum_instrument_error2 + instrument_error**2,
-            max_instrument_error=jnp.maximum(acc.max_instrument_error, instrument_error),
-            min_instrument_error=jnp.minimum(acc.min_instrument_error, instrument_error),
             max_abs_velocity=jnp.maximum(acc.max_abs_velocity, jnp.abs(ref.omega + dot(mech.b, state.dp))),
             n_saturated=acc.n_saturated + (jnp.abs(tau_cmd) >= params["motor"]["torque_max"] * (1 - 1e-9)),
+            signals={name: update_moments(acc.signals[name], x, first) for name, x in values.items()},
+            last_unsettled=jnp.where(jnp.abs(servo_error) > SETTLE_BAND, acc.n + 1, acc.last_unsettled),
         )
         return Carry(s, cstate_next, r0, acc_next, ref_after, anchor), out
 

@@ -105,7 +105,8 @@ def time_campaign(spec, out, quiet: bool) -> dict:
             "steady_steps_per_s": steady, "steady_from": how,
             "compile_s": max(chunk_wall[0] - warm_first, 0.0), "first_chunk_s": chunk_wall[0],
             "n_scenarios": s["n_scenarios"], "n_simulated": s["n_simulated"], "n_flagged": s["n_flagged"],
-            "pass_fraction": s["pass_fraction"], "rms_arcsec": s["rms_arcsec"], "chunks": s["chunks"],
+            "pass_fraction": s["pass_fraction"], "pass_probability_sky": s["pass_probability_sky"],
+            "cryostat_rms_arcsec": s["cryostat_rms_arcsec"], "chunks": s["chunks"],
             "devices": s["devices"]}
 
 
@@ -159,7 +160,8 @@ def format_report(r: dict) -> str:
         f"exposure) on micado, default sky sweep, {r['lanes']} lanes, chunks of {c['chunks']['size']}",
         f"  {r['xla']}",
         f"  devices: {', '.join(c['devices'])}",
-        f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} %",
+        f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} % "
+        f"of the scenarios, {100 * (c['pass_probability_sky'] or 0):.1f} % over the sky (strata weighted)",
         f"  wall {c['wall_s']:.1f} s, compilation included ("
         + (f"about {c['compile_s']:.1f} s of it: the first chunk's {c['first_chunk_s']:.1f} s less its share at the "
            "steady rate)" if c["compile_s"] >= 1.0 else

@@ -1,11 +1,12 @@
-"""Friction-perturbation study: rms against the friction factor, the position-dependent friction
+"""Friction-perturbation study: the cryostat rms against the friction factor, the position-dependent friction
 amplitude and the backlash width (campaigns/friction_study.toml).
 
     python -m campaigns.friction_study [--n N] [--seed S] [--out DIR] [--resume [DIR]] ...
 
 The options are `derot campaign`'s and only override the frozen campaign file beside this
 script. Prints the summary, then per bin of each studied variable the median, 90th
-percentile and max of the encoder rms and the pass fraction.
+percentile and max of the cryostat rms (about the exposure mean, the judged error) and the pass
+fraction.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
     python -m campaigns.sky_sweep [--n N] [--seed S] [--out DIR] [--resume [DIR]] ...
 
 The options are `derot campaign`'s and only override the frozen campaign file beside this
-script. Prints the summary and the rms by declination and by hour angle.
+script. Prints the summary and the cryostat rms by declination and by hour angle.
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
-"""Zenith-limit study: rms against the smallest zenith distance of exposures centred on the
+"""Zenith-limit study: the cryostat rms against the smallest zenith distance of exposures centred on the
 meridian transit (campaigns/zenith_study.toml).
 
     python -m campaigns.zenith_study [--seed S] [--out DIR] [--resume [DIR]] ...
 
 The options are `derot campaign`'s and only override the frozen campaign file beside this
 script. Prints the summary, then per bin of the smallest zenith distance the median, 90th
-percentile and max of the encoder rms and the pass fraction: the smallest zenith distance
-at which the derotator still meets 2 arcsec rms.
+percentile and max of the cryostat rms (about the exposure mean, the judged error) and the
+pass fraction: the smallest zenith distance at which the derotator still meets the requirement.
 """
 
 from __future__ import annotations

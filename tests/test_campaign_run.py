@@ -77,13 +77,13 @@ def test_results_are_identical_for_any_chunk_size(small, tmp_path):
     assert again.computed_chunks == 2
     assert _open(tmp_path / "c12").identical(_open(base))  # bit for bit, attributes included
     first = run_chunk(dataclasses.replace(spec, chunk_size=4), 0)
-    assert np.array_equal(first["rms"], _open(base)["rms"].values[:4])  # the same again in this process
+    assert np.array_equal(first["cryostat_rms"], _open(base)["cryostat_rms"].values[:4])  # the same again in this process
 
 
 def test_another_seed_gives_other_noise(small):
     _, spec, _, base = small
     other = run_chunk(dataclasses.replace(spec, seed=8), 0)
-    assert not np.array_equal(other["rms"], _open(base)["rms"].values[:4])
+    assert not np.array_equal(other["encoder_rms"], _open(base)["encoder_rms"].values[:4])
 
 
 def test_flags_zenith_and_saturation(small):
@@ -92,7 +92,7 @@ def test_flags_zenith_and_saturation(small):
     flags, sim = ds["flags"].values, ds["simulated"].values
     for s in ZENITH:
         assert flags[s] & FLAG_BITS["zenith_limit"] and not sim[s] and not ds["passed"].values[s]
-        assert math.isnan(ds["rms"].values[s]) and ds["min_zenith_distance"].values[s] < 0.05
+        assert math.isnan(ds["cryostat_rms"].values[s]) and ds["min_zenith_distance"].values[s] < 0.05
         assert "zenith_limit" in str(ds["flag_reason"].values[s]) and "not simulated" in str(ds["flag_reason"].values[s])
     for s in SATURATING:
         assert sim[s] and flags[s] & FLAG_BITS["motor_saturated"] and not ds["passed"].values[s]
@@ -100,7 +100,7 @@ def test_flags_zenith_and_saturation(small):
         assert ds["peak_torque"].values[s] == pytest.approx(float(load_config("micado").value("motor", "torque_max")))
     normal = [s for s in range(24) if s not in ZENITH and s not in SATURATING]
     assert all(flags[s] == 0 and ds["passed"].values[s] and ds["flag_reason"].values[s] == "" for s in normal)
-    assert np.all(ds["rms"].values[normal] < 2.0)
+    assert np.all(ds["cryostat_rms"].values[normal] < 2.0) and np.all(ds["cryostat_ptv"].values[normal] < 6.0)
 
 
 def test_zenith_tracks_can_be_simulated_and_flagged(small):
@@ -110,7 +110,7 @@ def test_zenith_tracks_can_be_simulated_and_flagged(small):
     assert np.all(out["simulated"]) and np.all(out["flags"] & FLAG_BITS["zenith_limit"])
     assert not np.any(out["passed"])
     assert all("zenith_limit" in r and "not simulated" not in r for r in out["flag_reason"])
-    assert np.all(np.isfinite(out["rms"]) | (out["flags"] & FLAG_BITS["non_finite"] > 0))
+    assert np.all(np.isfinite(out["cryostat_rms"]) | (out["flags"] & FLAG_BITS["non_finite"] > 0))
 
 
 @pytest.mark.parametrize("s", [1, 2])  # nominal friction; friction x 8 (saturating)
@@ -139,11 +139,13 @@ def test_metrics_equal_an_independent_simulation(small, s):
     ins = window_stats(t, np.asarray(trace.instrument_error), start=start)
     assert np.sum(t >= start) == n_exp
     tol = {"rel": 1e-3, "abs": 1e-3}  # separately compiled programs round differently; stick-slip amplifies it
-    assert float(r["rms"]) == pytest.approx(enc["rms"], **tol)
-    assert float(r["ptv"]) == pytest.approx(enc["ptv"], **tol)
-    assert float(r["max_abs"]) == pytest.approx(enc["max_abs"], **tol)
-    assert float(r["instrument_rms"]) == pytest.approx(ins["rms"], **tol)
-    assert float(r["instrument_ptv"]) == pytest.approx(ins["ptv"], **tol)
+    assert float(r["encoder_rms"]) == pytest.approx(enc["rms"], **tol)
+    assert float(r["encoder_ptv"]) == pytest.approx(enc["ptv"], **tol)
+    assert float(r["encoder_max_abs"]) == pytest.approx(enc["max_abs"], **tol)
+    cryostat = np.asarray(trace.instrument_error)[t >= start] / ARCSEC
+    assert float(r["cryostat_rms"]) == pytest.approx(float(np.std(cryostat)), **tol)  # about the exposure mean
+    assert float(r["cryostat_mean"]) == pytest.approx(ins["mean"], **tol)
+    assert float(r["cryostat_ptv"]) == pytest.approx(ins["ptv"], **tol)
     exposure = t >= start
     assert float(r["peak_torque"]) == pytest.approx(np.abs(np.asarray(trace.tau_command)[exposure]).max(), rel=1e-3)
     assert float(r["peak_velocity"]) == pytest.approx(np.rad2deg(np.abs(np.asarray(trace.velocity)[exposure]).max()),
@@ -159,15 +161,21 @@ def test_metrics_equal_an_independent_simulation(small, s):
 def test_summary_and_results_contract(small):
     _, spec, result, base = small
     summary = json.loads((base / SUMMARY).read_text(encoding="utf-8"))
-    for key in ("n_scenarios", "n_flagged", "n_pass", "pass_fraction", "rms_arcsec", "ptv_arcsec", "worst", "wall_s",
+    for key in ("n_scenarios", "n_flagged", "n_pass", "pass_fraction", "cryostat_rms_arcsec", "cryostat_ptv_arcsec",
+                "cryostat_mean_arcsec", "judged_on", "budget", "strata", "pass_probability_sky", "worst", "wall_s",
                 "scenario_steps_per_s", "config", "seed", "version"):
         assert key in summary, key
     assert summary["n_scenarios"] == 24 and summary["n_flagged"] == len(ZENITH) + len(SATURATING)
     assert summary["n_pass"] == 24 - summary["n_flagged"] and summary["pass_fraction"] == pytest.approx(10 / 24)
-    for key in ("rms_arcsec", "ptv_arcsec"):
-        q = summary[key]
+    qs = [summary[k] for k in ("cryostat_rms_arcsec", "cryostat_ptv_arcsec", "requirement_ratio")]
+    for q in qs + list(summary["budget"].values()):
         assert set(q) == {"p50", "p90", "p99", "max"} and q["p50"] <= q["p90"] <= q["p99"] <= q["max"]
-    assert len(summary["worst"]) == 10 and summary["worst"][0]["rms_arcsec"] == summary["rms_arcsec"]["max"]
+    assert summary["judged_on"].startswith("cryostat")
+    assert len(summary["worst"]) == 10 and summary["worst"][0]["requirement_ratio"] == summary["requirement_ratio"]["max"]
+    # one stratum without strata: its pass fraction is the campaign's, weight 1
+    (only,) = summary["strata"]
+    assert only["name"] == "all" and only["weight"] == 1.0 and only["pass_fraction"] == summary["pass_fraction"]
+    assert summary["pass_probability_sky"] == pytest.approx(summary["pass_fraction"])
     assert set(summary["worst"][0]["parameters"]) == set(VARIABLES)
     assert summary["worst"][0]["flags"] == ["motor_saturated"]
     assert summary["config"] == "micado" and summary["seed"] == 7

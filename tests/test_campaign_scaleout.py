@@ -18,7 +18,7 @@ from conftest import run_campaign_from_text
 from jaxsim.campaign import load_spec, run_campaign
 from jaxsim.campaign.distributed import resolve_chunk_size
 from jaxsim.campaign.layout import RESULTS, SUMMARY, chunk_path
-from jaxsim.campaign.plots import CDF, HEATMAP, INDEX, TRACES, ZENITH, spec_of, worst_traces
+from jaxsim.campaign.plots import BUDGET, CDF, HEATMAP, INDEX, TRACES, ZENITH, spec_of, worst_traces
 from jaxsim.runtime import worker_xla_flags
 
 TINY = """
@@ -93,7 +93,7 @@ def test_existing_scheduler_through_the_cli_resume_and_pictures(tiny):
     ds = _open(out)
     assert _same(ds, _open(directory / "base"))
 
-    for name in (HEATMAP, CDF, ZENITH, TRACES):
+    for name in (HEATMAP, CDF, ZENITH, BUDGET, TRACES):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     index = (out / INDEX).read_text(encoding="utf-8")
     assert all(f'src="{name}"' in index for name in (HEATMAP, CDF, ZENITH, TRACES))
@@ -127,5 +127,5 @@ def test_pictures_of_a_campaign_that_varies_only_declination(tiny, tmp_path):
     ds = ds.assign_coords(ha=("scenario", np.full(ds.sizes["scenario"], -1.0), ds["ha"].attrs))
     summary = json.loads((directory / "base" / SUMMARY).read_text(encoding="utf-8"))
     paths = write_pictures(ds, summary, tmp_path, traces=0)
-    assert [p.name for p in paths] == [HEATMAP, CDF, ZENITH, INDEX]
+    assert [p.name for p in paths] == [HEATMAP, CDF, ZENITH, BUDGET, INDEX]
     shutil.rmtree(tmp_path)

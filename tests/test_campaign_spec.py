@@ -12,8 +12,9 @@ from jaxsim.campaign.layout import auto_chunk_size
 from jaxsim.campaign.results import prepare_output
 from jaxsim.campaign.runner import segments
 from jaxsim.campaign.sampling import sample_design
-from jaxsim.campaign.scenarios import FLAG_BITS, compiled_effects, make_plan, track_zenith_distances
-from jaxsim.campaign.spec import VARIABLES
+from jaxsim.campaign.scenarios import FLAG_BITS, compiled_effects, make_plan
+from jaxsim.campaign.spec import VARIABLES, parse_spec
+from jaxsim.campaign.tracks import track_zenith_distances
 from jaxsim.cli import main
 from jaxsim.trajectory import ELT_LATITUDE, OMEGA_EARTH, zenith_distance
 
@@ -31,7 +32,8 @@ def test_no_file_is_the_sky_sweep_file():
     default = load_spec()
     shipped = load_spec(CAMPAIGNS / "sky_sweep.toml")
     assert dataclasses.replace(default, source="") == dataclasses.replace(shipped, source="")
-    assert default.config == "micado" and default.n >= 5000 and default.sampling == "sobol"
+    assert default.config == "micado" and default.n >= 5000 and default.sampling == "stratified"
+    assert [st.name for st in default.strata][-1] == "rest" and default.margin_worst > 0
     assert {a.name for a in default.space} >= {"dec", "ha", "coulomb_scale", "stiction_scale"}
 
 
@@ -114,12 +116,12 @@ def test_a_config_path_is_relative_to_the_campaign_file(tmp_path):
 
 
 def test_sobol_design_is_seeded_in_range_and_a_prefix():
-    spec = load_spec()
+    spec = parse_spec({"sampling": "sobol"})  # the default space, sampled plainly
     small = with_overrides(spec, n=100)
     a, b = sample_design(small), sample_design(small)
     big = sample_design(with_overrides(spec, n=300))
     other = sample_design(with_overrides(spec, n=100, seed=1))
-    for name, axis in ((a.name, a) for a in spec.space):
+    for name, axis in ((a.name, a) for a in spec.space if a.kind == "range"):
         assert np.array_equal(a[name], b[name])  # same seed, same design
         assert np.array_equal(a[name], big[name][:100])  # more scenarios keep the first ones
         assert not np.array_equal(a[name], other[name])

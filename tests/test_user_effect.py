@@ -123,8 +123,9 @@ def test_swept_by_its_parameter_path(unbalance, tmp_path_factory):
                          jax.random.fold_in(jax.random.PRNGKey(spec.seed), s), n_pre + n_exp)
         t = np.asarray(trace.t)
         ins = window_stats(t, np.asarray(trace.instrument_error), start=spec.pre_roll - 0.5 * model.dt)
-        assert float(ds["instrument_rms"].values[s]) == pytest.approx(ins["rms"], rel=1e-6)
-        rms.append(float(ds["instrument_rms"].values[s]))
+        assert float(ds["cryostat_mean"].values[s]) == pytest.approx(ins["mean"], rel=1e-6)
+        assert float(ds["cryostat_ptv"].values[s]) == pytest.approx(ins["ptv"], abs=1e-4)  # arcsec
+        rms.append(ins["rms"])
     assert rms[1] > rms[0] + 0.01  # arcsec: the swept torque is seen (support twist and tracking)
     ds.close()
 

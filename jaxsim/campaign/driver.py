@@ -27,7 +27,7 @@ import contextlib
 import dataclasses
 import time
 
-from . import results
+from . import margins, results
 from .distributed import Dask
 from .layout import chunk_ids, n_chunks
 from .runner import InProcess
@@ -79,7 +79,11 @@ def run_campaign(spec: CampaignSpec, out, executor=None, resume: bool = False, q
                     results.write_chunk(out, plan, index, arrays, wall_s=wall_s)
         finally:
             bar.close()
-    dataset = results.assemble(out, plan)
+    extra = None
+    if spec.margin_worst or spec.margin_regular:
+        def extra(ds):
+            return margins.load_or_search(out, plan, ds, log, quiet)
+    dataset = results.assemble(out, plan, extra)
     summary = results.summarise(plan, dataset, wall_s=time.perf_counter() - t0, computed=len(todo),
                                 resumed=len(done))
     summary.update(executor.summary_extra(summary))

@@ -34,24 +34,38 @@ BYTES_PER_SCENARIO = 64 * 1024  # per scenario of a chunk: ~30x the ~2 kB of XLA
 MEMORY_FRACTION = 0.25  # of the available memory a chunk may use
 DEFAULT_AVAILABLE = 2 * 1024**3  # assumed when the available memory cannot be read
 
+# The bodies judged against the requirement and the terms of the error budget (jaxsim.simulate.ERROR_SIGNALS).
+JUDGED_ON = "cryostat"
+BODIES = {"cryostat": "the cryostat (GC: gear wheel + instrument vessel) against the ground",
+          "cold_structure": "the cold structure (I: the optics' carrier inside the cryostat) against the ground"}
+BUDGET_TERMS = ("servo", "support_twist", "cold_deflection", "graduation", "sensor_noise")
+
 METRICS = {  # name -> (unit, meaning); every one a variable of the results
-    "rms": ("arcsec", "rms of the encoder error theta_ref - band encoder over the exposure (the requirement's)"),
-    "ptv": ("arcsec", "peak-to-valley of the encoder error over the exposure"),
-    "max_abs": ("arcsec", "max |encoder error| over the exposure"),
-    "mean": ("arcsec", "mean encoder error over the exposure"),
-    "instrument_rms": ("arcsec", "rms of the true instrument error theta_ref - instrument angle (support twist "
-                                 "included, unseen by the encoder)"),
-    "instrument_std": ("arcsec", "standard deviation of the instrument error over the exposure (its rms about "
-                                 "the exposure mean: what moves the image)"),
-    "instrument_ptv": ("arcsec", "peak-to-valley of the instrument error"),
-    "instrument_max_abs": ("arcsec", "max |instrument error|"),
-    "instrument_mean": ("arcsec", "mean instrument error"),
+    **{f"{body}_{stat}": ("arcsec", text.format(body=where)) for body, where in BODIES.items() for stat, text in (
+        ("rms", "rms about the exposure mean of the preset track minus {body} (the part that turns the image "
+                "during the exposure; seed 3.1)"),
+        ("ptv", "peak-to-valley of the preset track minus {body} over the exposure"),
+        ("mean", "mean of the preset track minus {body}: a static orientation offset, reported, not judged"),
+        ("max_abs", "max |preset track minus {body}| over the exposure"))},
+    **{f"budget_{term}_{stat}": ("arcsec", f"{what} of the budget term {term} over the exposure (jaxsim.simulate."
+                                           "ERROR_SIGNALS)")
+       for term in BUDGET_TERMS for stat, what in (("rms", "rms about the exposure mean"), ("ptv", "peak-to-valley"))},
+    "encoder_rms": ("arcsec", "rms of the encoder error theta_ref - band encoder over the exposure (what the loop "
+                              "servoes to its noise; a diagnostic, not judged)"),
+    "encoder_ptv": ("arcsec", "peak-to-valley of the encoder error over the exposure"),
+    "encoder_max_abs": ("arcsec", "max |encoder error| over the exposure"),
+    "encoder_mean": ("arcsec", "mean encoder error over the exposure"),
     "track_rms": ("arcsec", "rms of the preset-track error: preset track minus true field rotation, both from the "
                             "exposure start (pointing error, start delay; jaxsim.trajectory.commanded_minus_true_field)"),
     "track_ptv": ("arcsec", "peak-to-valley of the preset-track error"),
     "track_max_abs": ("arcsec", "max |preset-track error|"),
-    "sky_rms_bound": ("arcsec", "instrument_rms + track_rms: bound of the rms of the image rotation against the sky"),
-    "sky_ptv_bound": ("arcsec", "instrument_ptv + track_ptv: bound of its peak-to-valley"),
+    "sky_rms_bound": ("arcsec", "cryostat_rms + track_rms: bound of the rms of the image rotation against the sky"),
+    "sky_ptv_bound": ("arcsec", "cryostat_ptv + track_ptv: bound of its peak-to-valley"),
+    "requirement_ratio": ("1", "max(cryostat_rms / 2 arcsec, cryostat_ptv / 6 arcsec): the judged error against "
+                               "the requirement (<= 1 passes; 1 / it is the margin factor)"),
+    "settle_time": ("s", "time from the end of the slew (the start of the pre-roll without one) after which "
+                         "|servo error| stays within 2 arcsec, over the pre-roll (a value near pre_roll - slew: "
+                         "not settled when the exposure starts)"),
     "peak_velocity": ("deg/s", "max |true bearing velocity| over the exposure"),
     "peak_torque": ("N m", "max |motor torque command| over the exposure"),
     "saturated_fraction": ("1", "fraction of the exposure's ticks with the torque command at torque_max"),
@@ -61,8 +75,8 @@ METRICS = {  # name -> (unit, meaning); every one a variable of the results
 STATES = {
     "simulated": "the scenario was simulated (not skipped by the zenith or altitude limit)",
     "finite": "the simulation stayed finite",
-    "passed": f"simulated, finite, unflagged and rms <= {REQUIREMENT_RMS_ARCSEC} arcsec, "
-              f"ptv <= {REQUIREMENT_PTV_ARCSEC} arcsec",
+    "passed": f"simulated, finite, unflagged and {JUDGED_ON}_rms <= {REQUIREMENT_RMS_ARCSEC} arcsec, "
+              f"{JUDGED_ON}_ptv <= {REQUIREMENT_PTV_ARCSEC} arcsec",
 }
 
 

@@ -26,10 +26,13 @@ import numpy as np
 from ..files import atomic_write, write_json
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
 from .layout import (
+    BODIES,
+    BUDGET_TERMS,
     CHUNKS,
     ENGINE,
     FORMAT,
     FORMAT_VERSION,
+    JUDGED_ON,
     MANIFEST,
     METRICS,
     RESULTS,
@@ -143,6 +146,11 @@ def chunk_dataset(plan: Plan, arrays: dict, attrs: dict):
         data[name] = ("scenario", np.asarray(arrays[name], np.float64), {"units": unit, "meaning": meaning})
     for name, meaning in STATES.items():
         data[name] = ("scenario", np.asarray(arrays[name], bool), {"meaning": meaning})
+    data["stratum"] = ("scenario", np.asarray(arrays["stratum"], np.int32),
+                       {"meaning": "index of the scenario's stratum (summary.json strata; 0 without strata)"})
+    data["weight"] = ("scenario", np.asarray(arrays["weight"], np.float64),
+                      {"units": "1", "meaning": "sampling weight: the stratum's share of the base distribution / "
+                                                "its scenarios (sum 1 over the design)"})
     bits = " ".join(f"{k}={v}" for k, v in FLAG_BITS.items())
     data["flags"] = ("scenario", np.asarray(arrays["flags"], np.int32), {"meaning": f"bit mask: {bits}"})
     data["flag_reason"] = ("scenario", np.asarray(arrays["flag_reason"], dtype=str).astype(object),
@@ -191,8 +199,9 @@ def results_attrs(plan: Plan) -> dict:
             "derot_version": v["package"], "git_revision": v["git"]}
 
 
-def assemble(out, plan: Plan):
-    """results.nc from the chunk files (all of them must be there); returns the Dataset."""
+def assemble(out, plan: Plan, extra=None):
+    """results.nc from the chunk files (all of them must be there) and `extra` (a function of that Dataset
+    giving variables to add: the margins); returns the Dataset."""
     import xarray as xr
 
     parts = []
@@ -207,6 +216,8 @@ def assemble(out, plan: Plan):
     for var in ds.variables.values():
         var.encoding = {}  # the first chunk's encoding (e.g. its longest flag_reason as a string width) must not win
     ds.attrs = results_attrs(plan)
+    if extra is not None:
+        ds = ds.merge(extra(ds), combine_attrs="override")
     _write_dataset(Path(out) / RESULTS, ds)
     ds.attrs["_chunk_wall_s"] = chunk_wall  # not written: the time depends on the run
     return ds
@@ -226,21 +237,21 @@ def flag_names(flags: int) -> list[str]:
     return [name for name, bit in FLAG_BITS.items() if flags & bit]
 
 
-def worst_scenarios(ds, k: int = 10) -> list[dict]:
-    """The k simulated scenarios with the largest rms (non-finite ones first), with their parameters."""
-    sim = ds["simulated"].values
-    rms = ds["rms"].values
-    key = np.where(np.isfinite(rms), rms, np.inf)
+def worst_scenarios(ds, k: int = 10, among=None) -> list[dict]:
+    """The k simulated scenarios furthest from the requirement (largest requirement_ratio, non-finite ones
+    first), with their parameters; `among`: a boolean mask of the candidates (default: all)."""
+    sim = ds["simulated"].values if among is None else ds["simulated"].values & among
+    ratio = ds["requirement_ratio"].values
+    key = np.where(np.isfinite(ratio), ratio, np.inf)
     order = [i for i in np.argsort(-key, kind="stable") if sim[i]][:k]
     names = [n for n in ds.coords if n in VARIABLES or not isinstance(path_variable(n), str)]
     rows = []
     for i in order:
         rows.append({
             "scenario": int(ds["scenario"].values[i]),
-            "rms_arcsec": float(rms[i]), "ptv_arcsec": float(ds["ptv"].values[i]),
-            "max_abs_arcsec": float(ds["max_abs"].values[i]),
-            "instrument_rms_arcsec": float(ds["instrument_rms"].values[i]),
-            "track_ptv_arcsec": float(ds["track_ptv"].values[i]),
+            "requirement_ratio": float(ratio[i]),
+            **{f"{m}_arcsec": float(ds[m].values[i]) for m in (
+                f"{JUDGED_ON}_rms", f"{JUDGED_ON}_ptv", f"{JUDGED_ON}_mean", "encoder_rms", "track_ptv")},
             "peak_torque_nm": float(ds["peak_torque"].values[i]),
             "min_zenith_distance_deg": float(ds["min_zenith_distance"].values[i]),
             "passed": bool(ds["passed"].values[i]),
@@ -249,6 +260,76 @@ def worst_scenarios(ds, k: int = 10) -> list[dict]:
             "parameters": {name: float(ds[name].values[i]) for name in names},
         })
     return rows
+
+
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+def wilson(k: int, n: int) -> list[float] | None:
+    """95 % Wilson score interval of a binomial proportion k / n (None without trials)."""
+    if n <= 0:
+        return None
+    p, z2 = k / n, Z95 * Z95
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return [float(max(0.0, centre - half)), float(min(1.0, centre + half))]
+
+
+def strata_summary(plan: Plan, ds) -> tuple[list[dict], float | None, list[float] | None]:
+    """(one entry per stratum, the pass probability over the base distribution, its 95 % interval).
+
+    Stratified estimate p = sum_s w_s p_s over the strata's weights w_s (their shares of the observable
+    pool; jaxsim.campaign.sampling). Its variance: sum_s w_s^2 p~_s (1 - p~_s) / n_s, with p~_s = (k_s + 1) /
+    (n_s + 2) so that a stratum that passed or failed throughout still counts, plus the weights' own
+    (a multinomial of the pool): (sum_s w_s p_s^2 - p^2) / pool. Normal interval, clipped to [0, 1].
+    Scenarios not simulated (flagged by a limit) count as not passing. Without strata: one, 'all'."""
+    spec = plan.spec
+    names = [st.name for st in spec.strata] if spec.strata else ["all"]
+    stratum = ds["stratum"].values
+    passed = ds["passed"].values
+    sim = ds["simulated"].values
+    if plan.strata is not None:
+        weights, pool = plan.strata.weights, plan.strata.n_observable
+    else:
+        weights, pool = np.array([1.0]), None
+    rows, p_sky, var = [], 0.0, 0.0
+    for i, name in enumerate(names):
+        sel = stratum == i
+        n, k = int(sel.sum()), int(passed[sel].sum())
+        p = k / n if n else float("nan")
+        pt = (k + 1) / (n + 2)
+        p_sky += weights[i] * (p if n else 0.0)
+        var += weights[i] ** 2 * pt * (1 - pt) / max(n, 1)
+        worst = worst_scenarios(ds, 1, among=sel)
+        rows.append({"name": name, "n": n, "n_simulated": int((sel & sim).sum()), "weight": float(weights[i]),
+                     "pool_count": int(plan.strata.pool_counts[i]) if plan.strata is not None else None,
+                     "pass_fraction": p if n else None, "ci95": wilson(k, n),
+                     f"{JUDGED_ON}_rms_arcsec": _quantiles(ds[f"{JUDGED_ON}_rms"].values[sel & sim]),
+                     f"{JUDGED_ON}_ptv_arcsec": _quantiles(ds[f"{JUDGED_ON}_ptv"].values[sel & sim]),
+                     "worst": worst[0] if worst else None})
+    if pool:
+        var += max(sum(w * r["pass_fraction"] ** 2 for w, r in zip(weights, rows, strict=True)
+                       if r["pass_fraction"] is not None) - p_sky**2, 0.0) / pool
+    half = Z95 * float(np.sqrt(var))
+    return rows, float(p_sky), [max(0.0, p_sky - half), min(1.0, p_sky + half)]
+
+
+def margins_summary(ds) -> dict | None:
+    if "failing_friction_factor" not in ds:
+        return None
+    out = {}
+    for name, qs in (("failing_friction_factor", (10, 50, 90)), ("required_support_stiffness", (50, 90, 99))):
+        v = ds[name].values
+        done = ~np.isnan(v)
+        finite = v[done & np.isfinite(v)]
+        entry = {"n": int(done.sum()), "n_inf": int((done & np.isinf(v)).sum())}
+        # nearest rank: the values hold inf (no interpolation across it)
+        entry.update({f"p{q}": (float(np.percentile(v[done], q, method="nearest")) if done.any() else None)
+                      for q in qs})
+        entry["min" if name == "failing_friction_factor" else "max"] = (
+            (float(finite.min()) if name == "failing_friction_factor" else float(finite.max())) if finite.size else None)
+        out[name] = entry
+    return out
 
 
 def summarise(plan: Plan, ds, wall_s: float, computed: int, resumed: int) -> dict:
@@ -267,14 +348,26 @@ def summarise(plan: Plan, ds, wall_s: float, computed: int, resumed: int) -> dic
         devices = [str(d) for d in jax.devices()]
     except Exception:  # noqa: BLE001
         devices = []
+    strata, p_sky, p_ci = strata_summary(plan, ds)
     return {
         "n_scenarios": n,
         "n_flagged": n_flagged,
         "n_pass": n_pass,
         "pass_fraction": n_pass / n if n else None,
-        "rms_arcsec": _quantiles(ds["rms"].values[sim]),
-        "ptv_arcsec": _quantiles(ds["ptv"].values[sim]),
+        "judged_on": f"{JUDGED_ON}: {BODIES[JUDGED_ON]}; rms about the exposure mean and peak-to-valley of the "
+                     "preset track minus its angle (seed 3.1), the mean not judged",
+        **{f"{body}_{stat}_arcsec": _quantiles(ds[f"{body}_{stat}"].values[sim])
+           for body in BODIES for stat in ("rms", "ptv", "mean")},
+        "requirement_ratio": _quantiles(ds["requirement_ratio"].values[sim]),
+        "budget": {term: _quantiles(ds[f"budget_{term}_rms"].values[sim]) for term in BUDGET_TERMS},
+        "budget_ptv": {term: _quantiles(ds[f"budget_{term}_ptv"].values[sim]) for term in BUDGET_TERMS},
         "worst": worst_scenarios(ds),
+        "strata": strata,
+        "pass_probability_sky": p_sky,
+        "pass_probability_sky_ci95": p_ci,
+        "margins": margins_summary(ds),
+        "support_stiffness_nominal": (float(plan.params["support"]["stiffness"]) if "support" in plan.params
+                                      else None),
         "wall_s": wall_s,
         "scenario_steps_per_s": steps / compute_s if compute_s > 0 else None,
         "config": plan.config.name,
@@ -287,8 +380,9 @@ def summarise(plan: Plan, ds, wall_s: float, computed: int, resumed: int) -> dic
         "n_simulated": n_sim,
         "pass_fraction_unflagged": n_pass / (n - n_flagged) if n > n_flagged else None,
         "flag_counts": {name: int(((flags & bit) != 0).sum()) for name, bit in FLAG_BITS.items()},
-        "instrument_rms_arcsec": _quantiles(ds["instrument_rms"].values[sim]),
-        "instrument_std_arcsec": _quantiles(ds["instrument_std"].values[sim]),
+        "encoder_rms_arcsec": _quantiles(ds["encoder_rms"].values[sim]),
+        "encoder_ptv_arcsec": _quantiles(ds["encoder_ptv"].values[sim]),
+        "settle_time_s": _quantiles(ds["settle_time"].values[sim]),
         "track_ptv_arcsec": _quantiles(ds["track_ptv"].values),
         "peak_torque_nm": _quantiles(ds["peak_torque"].values[sim]),
         "peak_velocity_deg_per_s": _quantiles(ds["peak_velocity"].values[sim]),
@@ -318,43 +412,88 @@ def format_summary(summary: dict) -> str:
         f"{summary['campaign']}: {summary['n_scenarios']} scenarios on {summary['config']} (seed {summary['seed']}), "
         f"{summary['n_simulated']} simulated, {summary['n_flagged']} flagged "
         f"({', '.join(f'{k} {v}' for k, v in summary['flag_counts'].items() if v) or 'none'})",
-        f"pass (rms <= {REQUIREMENT_RMS_ARCSEC:g}, PtV <= {REQUIREMENT_PTV_ARCSEC:g} arcsec, unflagged): "
-        f"{summary['n_pass']} = {100 * (summary['pass_fraction'] or 0):.1f} %",
-        f"encoder rms [arcsec]: {q(summary['rms_arcsec'])}",
-        f"encoder PtV [arcsec]: {q(summary['ptv_arcsec'])}",
-        f"instrument rms [arcsec]: {q(summary['instrument_rms_arcsec'])}",
+        f"judged on the {JUDGED_ON}: preset track minus its angle against the ground, support twist included "
+        "(seed 3.1)",
+        f"pass ({JUDGED_ON} rms about the exposure mean <= {REQUIREMENT_RMS_ARCSEC:g} arcsec, PtV <= "
+        f"{REQUIREMENT_PTV_ARCSEC:g} arcsec, unflagged): {summary['n_pass']} of {summary['n_scenarios']} scenarios "
+        f"= {100 * (summary['pass_fraction'] or 0):.1f} %",
+        f"{JUDGED_ON} rms [arcsec]: {q(summary[f'{JUDGED_ON}_rms_arcsec'])}",
+        f"{JUDGED_ON} PtV [arcsec]: {q(summary[f'{JUDGED_ON}_ptv_arcsec'])}",
+        f"{JUDGED_ON} mean (static offset, not judged) [arcsec]: {q(summary[f'{JUDGED_ON}_mean_arcsec'])}",
+        "error budget, rms about the exposure mean [arcsec]:",
+        *(f"  {term:16s} {q(v)}" for term, v in summary["budget"].items()),
+        f"encoder rms (the loop's own sensor, diagnostic) [arcsec]: {q(summary['encoder_rms_arcsec'])}",
+        *format_strata(summary),
+        *format_margins(summary.get("margins")),
         f"wall {summary['wall_s']:.1f} s; {rate:.3g} scenario-steps/s" if rate else f"wall {summary['wall_s']:.1f} s",
     ]
     return "\n".join(lines)
 
 
-def binned_table(ds, by: str, edges, metric: str = "rms") -> list[dict]:
-    """Per bin of variable (or metric) `by`: count, median / p90 / max of `metric`, pass fraction
-    (simulated scenarios only)."""
+def format_strata(summary: dict) -> list[str]:
+    strata = summary.get("strata") or []
+    if len(strata) < 2:
+        return []
+    p, ci = summary["pass_probability_sky"], summary["pass_probability_sky_ci95"]
+    lines = [f"pass probability over the base distribution (strata weighted): {100 * p:.2f} % "
+             f"(95 % interval {100 * ci[0]:.2f} .. {100 * ci[1]:.2f} %)",
+             f"{'stratum':>22s} {'n':>6s} {'weight [%]':>10s} {'pass [%]':>9s} {'95 % interval [%]':>18s} "
+             f"{'rms p50 [arcsec]':>16s} {'rms max':>8s} {'worst':>6s}"]
+    for r in strata:
+        pf = "-" if r["pass_fraction"] is None else f"{100 * r['pass_fraction']:.1f}"
+        ci = "-" if r["ci95"] is None else f"{100 * r['ci95'][0]:.1f} .. {100 * r['ci95'][1]:.1f}"
+        rq = r[f"{JUDGED_ON}_rms_arcsec"]
+        worst = r["worst"]["scenario"] if r["worst"] else "-"
+        lines.append(f"{r['name']:>22s} {r['n']:6d} {100 * r['weight']:10.3g} {pf:>9s} {ci:>18s} "
+                     f"{rq['p50'] if rq['p50'] is not None else float('nan'):16.3g} "
+                     f"{rq['max'] if rq['max'] is not None else float('nan'):8.3g} {worst!s:>6s}")
+    return lines
+
+
+def format_margins(margins: dict | None) -> list[str]:
+    if not margins or not margins["failing_friction_factor"]["n"]:
+        return []
+    f, k = margins["failing_friction_factor"], margins["required_support_stiffness"]
+
+    def g(v, fmt=".3g"):
+        return "-" if v is None else format(v, fmt)
+
+    return [f"margins on {f['n']} scenarios: failing friction factor [1] p10 {g(f['p10'])} p50 {g(f['p50'])} "
+            f"p90 {g(f['p90'])} (inf: passes at the top of the search, {f['n_inf']} scenarios)",
+            f"  required support stiffness k_S [N m/rad] p50 {g(k['p50'])} p90 {g(k['p90'])} p99 {g(k['p99'])} "
+            f"max finite {g(k['max'])} ({k['n_inf']} need more than the search's top)"]
+
+
+def binned_table(ds, by: str, edges, metric: str = f"{JUDGED_ON}_rms") -> list[dict]:
+    """Per bin of variable (or metric) `by`: count, median / p90 / max of `metric` over the design's simulated
+    scenarios, and the pass fraction weighted by the scenarios' sampling weights (`weight`: a stratified design
+    oversamples the hard regions; the weights give each bin's fraction over the base distribution)."""
     x = ds[by].values
     y = ds[metric].values
     sim = ds["simulated"].values
     passed = ds["passed"].values
+    w = ds["weight"].values if "weight" in ds else np.ones(len(x))
     rows = []
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        sel = sim & (x >= lo) & (x < hi)
-        vals = y[sel]
+        sel = (x >= lo) & (x < hi)
+        vals = y[sel & sim]
         vals = vals[np.isfinite(vals)]
-        rows.append({"lo": float(lo), "hi": float(hi), "n": int(sel.sum()),
+        rows.append({"lo": float(lo), "hi": float(hi), "n": int((sel & sim).sum()),
                      "p50": float(np.median(vals)) if vals.size else None,
                      "p90": float(np.percentile(vals, 90)) if vals.size else None,
                      "max": float(vals.max()) if vals.size else None,
-                     "pass_fraction": float(passed[sel].mean()) if sel.any() else None})
+                     "pass_fraction": float(np.sum(w[sel] * passed[sel]) / np.sum(w[sel])) if sel.any() else None})
     return rows
 
 
-def format_table(rows: list[dict], by: str, unit: str, metric: str = "rms") -> str:
+def format_table(rows: list[dict], by: str, unit: str, metric: str = f"{JUDGED_ON}_rms") -> str:
     def f(v, fmt=".3g"):
         return "-" if v is None else format(v, fmt)
 
-    lines = [f"{by + ' [' + unit + ']':>28s} {'n':>6s} {metric + ' p50':>10s} {'p90':>8s} {'max':>8s} {'pass':>7s}"]
+    lines = [f"{by + ' [' + unit + ']':>28s} {'n':>6s} {metric + ' p50 [arcsec]':>22s} {'p90':>8s} {'max':>8s} "
+             f"{'pass (weighted)':>15s}"]
     for r in rows:
         pf = "-" if r["pass_fraction"] is None else f"{100 * r['pass_fraction']:.0f} %"
-        lines.append(f"{f(r['lo'], '.4g'):>13s} .. {f(r['hi'], '.4g'):<11s} {r['n']:6d} {f(r['p50']):>10s} "
-                     f"{f(r['p90']):>8s} {f(r['max']):>8s} {pf:>7s}")
+        lines.append(f"{f(r['lo'], '.4g'):>13s} .. {f(r['hi'], '.4g'):<11s} {r['n']:6d} {f(r['p50']):>22s} "
+                     f"{f(r['p90']):>8s} {f(r['max']):>8s} {pf:>15s}")
     return "\n".join(lines)

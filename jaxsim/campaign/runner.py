@@ -36,9 +36,10 @@ import numpy as np
 from .. import ARCSEC
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
 from ..params import merge
-from .layout import METRICS, auto_chunk_size, chunk_ids, n_chunks
+from .layout import BODIES, BUDGET_TERMS, METRICS, auto_chunk_size, chunk_ids, n_chunks
 from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenario_inputs
 from .spec import CampaignSpec
+from .tracks import slew_durations
 
 TRACK_BLOCK = 1000  # ticks of the preset-track error evaluated at once
 SEGMENT_LONGEST = 10_000  # ticks per jitted call at most (progress granularity)
@@ -105,9 +106,10 @@ def _jitted():
 
     @jax.jit
     def restart(carry):
+        # -> (carry with fresh statistics, the pre-roll's last unsettled tick)
         fresh = initial_summary(carry.summary.sum_error.dtype)
         summary = jax.tree_util.tree_map(lambda x, like: jnp.broadcast_to(x, like.shape), fresh, carry.summary)
-        return carry._replace(summary=summary)
+        return carry._replace(summary=summary), carry.summary.last_unsettled
 
     @partial(jax.jit, static_argnames=("n_samples",))
     def track(dec, ha, pointing, delay, step, n_samples):
@@ -161,9 +163,12 @@ def run_chunk(spec: CampaignSpec, chunk_index: int, progress=None, devices=None)
         group = busy[r:r + len(devices)]
         _run_round(plan, list(zip(group, devices[:len(group)], strict=True)), progress)
     torque_max = float(plan.params["motor"]["torque_max"])
+    out["settle_time"] = np.full(m, np.nan)
     for b in busy:
         keep = b.sim[b.real]
-        for name, value in _summary_metrics(b.summary, torque_max).items():
+        slew = slew_durations({k: plan.design[k][b.lane_ids[b.real]] for k in ("slew_angle", "slew_rate")})
+        out["settle_time"][b.rows] = np.where(keep, np.maximum(b.settle_ticks * plan.model.dt - slew, 0.0), np.nan)
+        for name, value in summary_metrics(b.summary, torque_max).items():
             if name in ("finite", "saturated"):
                 target = out["finite"] if name == "finite" else saturated
                 target[b.rows] = np.where(keep, value, target[b.rows])
@@ -175,8 +180,9 @@ def run_chunk(spec: CampaignSpec, chunk_index: int, progress=None, devices=None)
         rms, ptv, mx = _track_error(fns, design, plan.model.dt, plan.n_exp)
         out["track_rms"][b.rows], out["track_ptv"][b.rows], out["track_max_abs"][b.rows] = \
             rms[b.real], ptv[b.real], mx[b.real]
-    out["sky_rms_bound"] = out["instrument_rms"] + out["track_rms"]
-    out["sky_ptv_bound"] = out["instrument_ptv"] + out["track_ptv"]
+    out["sky_rms_bound"] = out["cryostat_rms"] + out["track_rms"]
+    out["sky_ptv_bound"] = out["cryostat_ptv"] + out["track_ptv"]
+    out["requirement_ratio"] = requirement_ratio(out["cryostat_rms"], out["cryostat_ptv"])
     out["min_zenith_distance"] = plan.min_zenith_distance[ids].copy()
     out["max_zenith_distance"] = plan.max_zenith_distance[ids].copy()
     flags = plan.flags[ids].copy()
@@ -184,9 +190,11 @@ def run_chunk(spec: CampaignSpec, chunk_index: int, progress=None, devices=None)
     flags[out["simulated"] & ~out["finite"]] |= FLAG_BITS["non_finite"]
     out["flags"] = flags
     out["passed"] = (out["simulated"] & out["finite"] & (flags == 0)
-                     & (out["rms"] <= REQUIREMENT_RMS_ARCSEC) & (out["ptv"] <= REQUIREMENT_PTV_ARCSEC))
+                     & judge(out["cryostat_rms"], out["cryostat_ptv"]))
     out["flag_reason"] = np.array([flag_reason(spec, plan.params, out, i) for i in range(m)], dtype=object)
     out["scenario"] = ids
+    out["stratum"] = plan.stratum[ids].copy()
+    out["weight"] = plan.weight[ids].copy()
     return out
 
 
@@ -201,10 +209,25 @@ class _Block:
         self.sim = self.real.copy()
         self.sim[self.real] = plan.simulate[self.lane_ids[self.real]]
         self.summary = None
+        self.settle_ticks = None
 
 
 def _run_round(plan, pairs, progress) -> None:
     """Blocks on their devices, concurrently (JAX dispatches asynchronously): segment by segment."""
+    import jax
+
+    inputs = [(scenario_inputs(plan, block.lane_ids, substitute=~block.sim), device) for block, device in pairs]
+    weights = [float(block.sim.sum()) for block, _ in pairs]
+    results = simulate_inputs(plan, inputs, progress=progress, lanes_done=weights)
+    for (block, _), (summary, last_unsettled) in zip(pairs, results, strict=True):
+        block.summary = jax.tree_util.tree_map(lambda x, r=block.real: np.asarray(x)[r], summary)
+        block.settle_ticks = np.asarray(last_unsettled)[block.real]
+
+
+def simulate_inputs(plan, inputs, progress=None, lanes_done=None):
+    """Simulate batches of lanes given as (scenario_inputs' (varying, profile, keys), device) pairs, concurrently,
+    pre-roll then exposure: [(the exposure's Summary, the pre-roll's last unsettled tick)] per batch.
+    The margin search (jaxsim.campaign.margins) calls it with inputs of its own."""
     import jax
 
     from ..simulate import NOISE_CHUNK
@@ -213,46 +236,51 @@ def _run_round(plan, pairs, progress) -> None:
     model = plan.model
     total_ticks = plan.n_pre + plan.n_exp
     state = []
-    for block, device in pairs:
-        varying, pp_var, keys = scenario_inputs(plan, block.lane_ids, substitute=~block.sim)
+    for (varying, pp_var, keys), device in inputs:
         args = jax.device_put((plan.params, varying, profile_constants(plan.spec), pp_var, keys), device)
-        state.append([block, args, fns["start"](model, *args[:4])])
+        state.append([None, args, fns["start"](model, *args[:4])])
     parts = segments(plan.n_pre, plan.n_exp)
     # Every segment on a reference anchor (the default campaign): the aligned form alone; else one program
     # that decides per chunk (one compilation for every segment either way).
     aligned = True if all(first % NOISE_CHUNK == 0 for first, _, _ in parts) else None
     for first, n_ticks, restart in parts:
         for st in state:
-            carry = fns["restart"](st[2]) if restart else st[2]
+            carry = st[2]
+            if restart:
+                carry, st[0] = fns["restart"](carry)
             st[2] = fns["advance"](model, *st[1], carry, np.int32(first), n_ticks, aligned)
         if progress:
             jax.block_until_ready([st[2] for st in state])
-            progress(sum(float(st[0].sim.sum()) for st in state) * n_ticks / total_ticks)
-    for block, _, carry in state:
-        block.summary = jax.tree_util.tree_map(lambda x, r=block.real: np.asarray(x)[r], carry.summary)
+            progress(sum(lanes_done or [0.0]) * n_ticks / total_ticks)
+    return [(st[2].summary, st[0]) for st in state]
 
 
-def _summary_metrics(s, torque_max: float) -> dict[str, np.ndarray]:
+def summary_metrics(s, torque_max: float) -> dict[str, np.ndarray]:
+    """The metrics of a batch's exposure Summary (numpy; METRICS' units), with `finite` and `saturated`."""
+    from ..simulate import moments_stats
+
     n = np.maximum(np.asarray(s.n, np.float64), 1.0)
+    out = {}
+    for body in BODIES:
+        st = moments_stats(s.signals[body], s.n)
+        for stat in ("rms", "ptv", "mean", "max_abs"):
+            out[f"{body}_{stat}"] = (st["std"] if stat == "rms" else st[stat]) / ARCSEC
+    for term in BUDGET_TERMS:
+        st = moments_stats(s.signals[term], s.n)
+        out[f"budget_{term}_rms"], out[f"budget_{term}_ptv"] = st["std"] / ARCSEC, st["ptv"] / ARCSEC
     with np.errstate(invalid="ignore", over="ignore"):
-        mean_i = s.sum_instrument_error / n
-        var_i = np.maximum(s.sum_instrument_error2 / n - mean_i**2, 0.0)
-        return {
-            "rms": np.sqrt(s.sum_error2 / n) / ARCSEC,
-            "ptv": (s.max_error - s.min_error) / ARCSEC,
-            "max_abs": np.maximum(np.abs(s.max_error), np.abs(s.min_error)) / ARCSEC,
-            "mean": s.sum_error / n / ARCSEC,
-            "instrument_rms": np.sqrt(s.sum_instrument_error2 / n) / ARCSEC,
-            "instrument_std": np.sqrt(var_i) / ARCSEC,
-            "instrument_ptv": (s.max_instrument_error - s.min_instrument_error) / ARCSEC,
-            "instrument_max_abs": np.maximum(np.abs(s.max_instrument_error), np.abs(s.min_instrument_error)) / ARCSEC,
-            "instrument_mean": mean_i / ARCSEC,
+        out.update({
+            "encoder_rms": np.sqrt(s.sum_error2 / n) / ARCSEC,
+            "encoder_ptv": (s.max_error - s.min_error) / ARCSEC,
+            "encoder_max_abs": np.maximum(np.abs(s.max_error), np.abs(s.min_error)) / ARCSEC,
+            "encoder_mean": s.sum_error / n / ARCSEC,
             "peak_velocity": np.rad2deg(s.max_abs_velocity),
             "peak_torque": np.asarray(s.max_abs_torque, np.float64),
             "saturated_fraction": s.n_saturated / n,
             "finite": np.asarray(s.finite, bool),
             "saturated": np.asarray(s.n_saturated) > 0,
-        }
+        })
+    return out
 
 
 def _track_error(fns, design, dt, n_exp):
@@ -261,6 +289,16 @@ def _track_error(fns, design, dt, n_exp):
     ha = design["ha"] * (math.pi / 12)
     rms, ptv, mx = fns["track"](dec, ha, design["pointing_error"] * ARCSEC, design["start_delay"], dt, n_exp)
     return (np.asarray(rms) / ARCSEC, np.asarray(ptv) / ARCSEC, np.asarray(mx) / ARCSEC)
+
+
+def requirement_ratio(rms, ptv) -> np.ndarray:
+    """max(rms / 2 arcsec, PtV / 6 arcsec) (seed Table 2): <= 1 meets the requirement."""
+    return np.maximum(np.asarray(rms) / REQUIREMENT_RMS_ARCSEC, np.asarray(ptv) / REQUIREMENT_PTV_ARCSEC)
+
+
+def judge(rms, ptv) -> np.ndarray:
+    """Meets the requirement (seed Table 2): rms <= 2 and PtV <= 6 arcsec (NaN: not)."""
+    return (np.asarray(rms) <= REQUIREMENT_RMS_ARCSEC) & (np.asarray(ptv) <= REQUIREMENT_PTV_ARCSEC)
 
 
 def flag_reason(spec: CampaignSpec, params: dict, out: dict, i: int) -> str:

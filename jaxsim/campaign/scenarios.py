@@ -15,6 +15,12 @@ How the variables enter (SI inside, docs/campaigns.md):
     backlash.width    = backlash_width (arcsec -> rad), backlash.initial_contact = backlash_contact
     EFFECT.PARAM[i]   = the path variable of that name (the effect's SI unit), over the named ones
     field profile:    dec = dec + pointing_error, ha = ha + OMEGA_EARTH (start_delay - pre_roll)
+    friction_scale.profile: knots at the exposure's start, middle (twice, 1 ms apart) and end with factors
+                      1, 1 + drift/2, 1 + drift/2 + step, 1 + drift + step (friction_drift, friction_step)
+    field profile:    slew_angle (deg -> rad) over slew_duration = 1.875 |slew_angle| / slew_rate
+    support.stiffness = support_stiffness (0: the configuration's), support.damping x sqrt(k_S / k_S,config)
+    backlash.width    = 0 where anti_backlash >= 0.5
+    encoder_error.cos[0] = encoder_graduation_error (arcsec -> rad)
 
 The simulated (preset) track is the commanded one: computed for the mis-pointed
 declination and the delayed hour angle, and started `pre_roll` before the exposure,
@@ -26,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from typing import Any
 
 import numpy as np
@@ -34,6 +39,7 @@ import numpy as np
 from .. import ARCSEC
 from .sampling import sample_design
 from .spec import HARMONICS, VARIABLES, CampaignError, CampaignSpec, spec_hash, variable
+from .tracks import commanded_track, slew_durations, track_zenith_distances
 
 FLAG_BITS = {"zenith_limit": 1, "altitude_limit": 2, "motor_saturated": 4, "non_finite": 8}
 PROFILE = "field"
@@ -56,6 +62,9 @@ class Plan:
     max_zenith_distance: np.ndarray  # (n,) deg
     flags: np.ndarray  # (n,) int32, the analytic flags (zenith_limit, altitude_limit)
     simulate: np.ndarray  # (n,) bool, scenarios that are simulated
+    stratum: np.ndarray  # (n,) int32, the stratum of each scenario (0 without strata)
+    weight: np.ndarray  # (n,) sampling weight: its stratum's share of the base distribution / its count
+    strata: Any  # sampling.Stratified, or None
 
     @property
     def n(self) -> int:
@@ -76,8 +85,10 @@ def _active(spec: CampaignSpec, names, neutral: float) -> bool:
 _SWITCHES = {
     "position_friction": [f"position_friction_amplitude_{k}" for k in HARMONICS],
     "backlash": ["backlash_width"],
-    "friction_scale": ["friction_factor"],
+    "friction_scale": ["friction_factor", "friction_drift", "friction_step"],
+    "encoder_error": ["encoder_graduation_error"],
 }
+STEP_WIDTH = 1e-3  # s, the friction step's ramp (one controller period at 1 kHz)
 # Named variables that set one leaf of an effect switched on otherwise (by a path variable or the
 # configuration's own [effects.*] table): applied when listed in [space].
 _DEPENDENT = {"backlash_contact": ("backlash", "initial_contact")}
@@ -169,9 +180,30 @@ def make_plan(spec: CampaignSpec) -> Plan:
             if index >= length:
                 raise CampaignError(f"{origin}: space.{name}: {config.name}'s {effect}.{param} has {length} "
                                     f"elements (index 0 .. {length - 1})")
+    if "support" not in params:
+        if _active(spec, ["support_stiffness"], 0.0):
+            raise CampaignError(f"{origin}: space.support_stiffness: {config.name} has no [support] to stiffen")
+        if spec.margin_worst or spec.margin_regular:
+            raise CampaignError(f"{origin}: margin_worst / margin_regular: the margins search the support stiffness, "
+                                f"and {config.name} has no [support]; set both to 0")
     n_pre = ticks(spec.pre_roll, model.dt, "pre_roll", origin)
     n_exp = ticks(spec.exposure, model.dt, "exposure", origin)
-    design = sample_design(spec)
+    strata = None
+    if spec.sampling == "stratified":
+        from .sampling import stratified_design
+
+        strata = stratified_design(spec)
+        design = strata.design
+        stratum, weight = strata.stratum, strata.scenario_weight()
+    else:
+        design = sample_design(spec)
+        stratum, weight = np.zeros(spec.n, np.int32), np.full(spec.n, 1.0 / spec.n)
+    slew = slew_durations(design)
+    if slew.max() > spec.pre_roll:
+        i = int(np.argmax(slew))
+        raise CampaignError(f"{origin}: space.slew_angle: scenario {i} slews {design['slew_angle'][i]:g} deg at "
+                            f"{design['slew_rate'][i]:g} deg/s, {slew[i]:.3g} s, longer than the pre_roll "
+                            f"{spec.pre_roll:g} s; lengthen pre_roll or narrow the slew")
     _check_path_scenarios(spec, params, model.effects, design, origin)
     fc = params["friction"]["coulomb"] * design["coulomb_scale"]
     fs = params["friction"]["stiction"] * design["stiction_scale"]
@@ -188,40 +220,10 @@ def make_plan(spec: CampaignSpec) -> Plan:
     simulate = (flags & FLAG_BITS["altitude_limit"]) == 0
     if spec.on_zenith == "skip":
         simulate &= (flags & FLAG_BITS["zenith_limit"]) == 0
-    plan = Plan(spec, digest, config, model, params, design, n_pre, n_exp, zmin, zmax, flags, simulate)
+    plan = Plan(spec, digest, config, model, params, design, n_pre, n_exp, zmin, zmax, flags, simulate, stratum, weight,
+                strata)
     _PLANS[digest] = plan
     return plan
-
-
-def commanded_track(spec: CampaignSpec, design: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(dec, hour angle at the start of the simulation) of the preset track, rad."""
-    from ..trajectory import OMEGA_EARTH
-
-    dec = np.deg2rad(design["dec"]) + design["pointing_error"] * ARCSEC
-    ha = design["ha"] * (math.pi / 12) + OMEGA_EARTH * (design["start_delay"] - spec.pre_roll)
-    return dec, ha
-
-
-def track_zenith_distances(spec: CampaignSpec, design: dict[str, np.ndarray], duration: float):
-    """Smallest and largest zenith distance (deg) along each preset track over `duration` s, analytically.
-
-    At fixed declination the altitude rises with cos(h): the track comes closest to the zenith at
-    the hour angle of the interval nearest to transit (h = 0) and lowest at an end or at the lower
-    culmination (h = pi)."""
-    from ..trajectory import OMEGA_EARTH, zenith_distance
-
-    dec, h0 = commanded_track(spec, design)
-    h0 = np.mod(h0 + math.pi, 2 * math.pi) - math.pi  # [-pi, pi)
-    h1 = h0 + OMEGA_EARTH * duration  # < h0 + pi for tracks of <= 12 h
-
-    def zd(h):
-        return np.rad2deg(np.asarray(zenith_distance(dec, h), np.float64))
-
-    zmin = zd(np.clip(0.0, h0, h1))
-    zmax = np.maximum(zd(h0), zd(h1))
-    lower = (h0 <= math.pi) & (h1 >= math.pi)
-    zmax = np.where(lower, np.maximum(zmax, zd(np.full_like(h0, math.pi))), zmax)
-    return zmin, zmax
 
 
 def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None = None):
@@ -251,10 +253,22 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
         varying["effects"]["position_friction"] = {"coulomb_cos": cos, "coulomb_sin": sin,
                                                    "stiction_cos": cos.copy(), "stiction_sin": sin.copy()}
     if "backlash" in named:
-        varying["effects"]["backlash"] = {"width": rows["backlash_width"] * ARCSEC,
+        varying["effects"]["backlash"] = {"width": np.where(rows["anti_backlash"] >= 0.5, 0.0,
+                                                            rows["backlash_width"] * ARCSEC),
                                           "initial_contact": rows["backlash_contact"]}
     if "friction_scale" in named:
         varying["effects"]["friction_scale"] = {"factor": rows["friction_factor"]}
+        if _active(spec, ["friction_drift", "friction_step"], 0.0):
+            t0, mid, t1 = spec.pre_roll, spec.pre_roll + 0.5 * spec.exposure, spec.pre_roll + spec.exposure
+            d, st = rows["friction_drift"], rows["friction_step"]
+            lanes = len(ids)
+            varying["effects"]["friction_scale"].update({
+                "profile_time": np.tile([t0, mid, mid + STEP_WIDTH, t1], (lanes, 1)),
+                "profile_factor": np.stack([np.ones(lanes), 1 + d / 2, 1 + d / 2 + st, 1 + d + st], axis=-1)})
+    if "encoder_error" in named:
+        cos = np.tile(np.asarray(base["effects"]["encoder_error"]["cos"], np.float64), (len(ids), 1))
+        cos[:, 0] = rows["encoder_graduation_error"] * ARCSEC
+        varying["effects"]["encoder_error"] = {"cos": cos}
     listed = {a.name for a in spec.space}
     for name, (effect, leaf) in _DEPENDENT.items():
         if name in listed and effect in effects and effect not in named:
@@ -272,8 +286,15 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
             if param not in leaves:
                 leaves[param] = np.tile(np.asarray(base["effects"][effect][param], np.float64), (lanes, 1))
             leaves[param][:, index] = rows[name]
+    if _active(spec, ["support_stiffness"], 0.0):
+        k0, d0 = float(base["support"]["stiffness"]), float(base["support"]["damping"])
+        k = np.where(rows["support_stiffness"] > 0, rows["support_stiffness"], k0)
+        varying["support"] = {"stiffness": k, "damping": d0 * np.sqrt(k / k0)}
     dec, ha = commanded_track(spec, rows)
     profile = {"dec": dec, "ha": ha}
+    if _active(spec, ["slew_angle"], 0.0):
+        profile["slew_angle"] = np.deg2rad(rows["slew_angle"])
+        profile["slew_duration"] = slew_durations(rows)
     base_key = jax.random.PRNGKey(spec.seed)
     keys = np.asarray(jax.vmap(lambda i: jax.random.fold_in(base_key, i))(np.asarray(np.maximum(ids, 0), np.uint32)))
     return varying, profile, keys

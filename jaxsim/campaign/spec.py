@@ -98,24 +98,69 @@ VARIABLES: dict[str, Variable] = {
                                                                "(seed eq. 22)"),
     "start_delay": Variable("s", 0.0, -600.0, 600.0, "time offset of the preset track (seed eq. 23, as "
                                                      "jaxsim.trajectory.commanded_minus_true_field)"),
+    "friction_drift": Variable("1", 0.0, -0.9, 10.0,
+                               "relative change of the friction levels Fc, Fs, Fv over the exposure, a linear "
+                               "ramp from its start (effect friction_scale's time profile; seed 6.3.3.1: "
+                               "friction changes with deformations of the platform)",
+                               ("friction_scale.profile_time", "friction_scale.profile_factor")),
+    "friction_step": Variable("1", 0.0, -0.9, 10.0,
+                              "relative step of the friction levels in the middle of the exposure, within one "
+                              "controller period (the friction simulator's steps, seed 6.3.3.1)",
+                              ("friction_scale.profile_time", "friction_scale.profile_factor")),
+    "slew_angle": Variable("deg", 0.0, -180.0, 180.0,
+                           "the derotator starts this far from the preset track, at rest, and slews onto it "
+                           "during the pre-roll (a minimum-jerk move; settle_time reports when it is on track)"),
+    "slew_rate": Variable("deg/s", 3.0, 0.01, 10.0, "peak rate of that slew (the move lasts 1.875 |slew_angle| / "
+                                                    "slew_rate; issue 13: up to 3 deg/s)"),
+    "support_stiffness": Variable("N m/rad", 0.0, 0.0, 1.0e12,
+                                  "torsional stiffness k_S of the bearing support (0: the configuration's; "
+                                  "micado's 3e8 is an estimate from a modal analysis, seed 4.6); its damping "
+                                  "follows at a constant damping ratio, d_S x sqrt(k_S / k_S,config)"),
+    "anti_backlash": Variable("1", 0.0, 0.0, 1.0,
+                              ">= 0.5: MICADO's anti-backlash arrangement (seed Table 14: four drive units, "
+                              "preloaded against each other) holds the mesh in contact, no free play: "
+                              "backlash_width is ignored; < 0.5: the free gap of backlash_width (the test "
+                              "stand's)", ("backlash.width",)),
+    "encoder_graduation_error": Variable("arcsec", 0.0, 0.0, 60.0,
+                                         "amplitude of the band encoder's graduation error at its base order "
+                                         "(effect encoder_error: cos[0], at encoder_error.order; seed 5: "
+                                         "arcsec-level per read head, ~0.3 arcsec with six heads)",
+                                         ("encoder_error.cos",)),
 }
 
-# The default sky sweep's space: the observable sky around the zenith (ELT, latitude -24.6 deg) and the
-# friction the bearing may show (the seed's +-20 %, angle-dependent levels, a small mesh play) with the
-# trajectory errors of the seed's section 2.5 (1 arcsec, 1 s).
+# The default sky sweep's space, its *base distribution*: the observable sky around the zenith (ELT,
+# latitude -24.6 deg) and what the derotator may meet there. Sources in campaigns/sky_sweep.toml, which
+# holds the same; the assumptions without a source are marked there.
 DEFAULT_SPACE: dict[str, Any] = {
     "dec": {"min": -80.0, "max": 20.0},
     "ha": {"min": -3.0, "max": 3.0},
     "coulomb_scale": {"min": 0.8, "max": 1.2},
     "stiction_scale": {"min": 0.8, "max": 1.2},
+    "friction_factor": {"min": 1.0, "max": 4.0},
+    "friction_drift": {"min": -0.1, "max": 0.1},
+    "friction_step": {"values": [0.0] * 9 + [0.5]},
     "position_friction_amplitude_1": {"min": 0.0, "max": 0.1},
     "position_friction_phase_1": {"min": 0.0, "max": 360.0},
     "position_friction_amplitude_4": {"min": 0.0, "max": 0.1},
     "position_friction_phase_4": {"min": 0.0, "max": 360.0},
     "backlash_width": {"min": 0.0, "max": 20.0},
+    "anti_backlash": {"values": [0.0, 1.0]},
     "pointing_error": {"min": -1.0, "max": 1.0},
     "start_delay": {"min": 0.0, "max": 1.0},
+    "slew_angle": {"min": -10.0, "max": 10.0},
+    "encoder_graduation_error": {"min": 0.0, "max": 0.3},
+    "encoder_error.order": 500.0,
 }
+# Its strata, sampled densely where the derotator struggles (issue 13; the counts add up to n).
+DEFAULT_STRATA: list[dict[str, Any]] = [
+    {"name": "near_zenith", "n": 1000, "where": {"min_zenith_distance": {"min": 1.5, "max": 5.0}}},
+    {"name": "rate_reversal", "n": 800, "where": {"min_abs_field_rate": {"max": 1e-5}}},
+    {"name": "friction_step", "n": 800, "where": {"friction_change": {"min": 0.25}}},
+    {"name": "high_friction", "n": 1000, "where": {"friction_factor": {"min": 2.5}}},
+    {"name": "rest", "n": 1400},
+]
+DEFAULT_POOL = 262_144
+DEFAULT_MARGINS = {"margin_worst": 3, "margin_regular": 24}
 
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 
@@ -163,11 +208,51 @@ def variable(name: str) -> Variable:
     return var
 
 
-DEFAULT_NAME = "sky-sweep"
-DEFAULT_DESCRIPTION = ("the default sky sweep: declination x hour angle x friction draws (Sobol) on the micado "
-                       "configuration")
+# Quantities of a scenario a stratum's condition may name, besides the design's variables: computed from
+# the design alone, analytically (jaxsim.campaign.sampling.classify), before anything is simulated.
+DERIVED = {
+    "min_zenith_distance": ("deg", "smallest zenith distance of the preset track over the exposure"),
+    "max_zenith_distance": ("deg", "largest zenith distance of the preset track over the exposure"),
+    "min_abs_field_rate": ("rad/s", "smallest |field-rotation rate| over the exposure (0: the rate reverses)"),
+    "friction_change": ("1", "max(|friction_drift|, |friction_step|)"),
+}
 
-SAMPLINGS = ("sobol", "grid")
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """lower <= quantity < upper (a design variable or a DERIVED quantity, in its unit)."""
+
+    quantity: str
+    lower: float = -math.inf
+    upper: float = math.inf
+
+    def to_dict(self) -> dict:
+        return {k: v for k, v in (("min", self.lower), ("max", self.upper)) if math.isfinite(v)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Stratum:
+    """A region of the scenario space sampled with its own count. A scenario belongs to the first stratum
+    whose `where` holds (any of its alternatives, each all of its conditions); the last stratum has no
+    `where` and takes the rest."""
+
+    name: str
+    n: int
+    where: tuple[tuple[Condition, ...], ...] = ()  # alternatives (or) of conditions (and); (): the rest
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"name": self.name, "n": self.n}
+        if self.where:
+            alts = [{c.quantity: c.to_dict() for c in alt} for alt in self.where]
+            d["where"] = alts[0] if len(alts) == 1 else alts
+        return d
+
+
+DEFAULT_NAME = "sky-sweep"
+DEFAULT_DESCRIPTION = ("the default sky sweep: the observable sky x friction (1-4x, drifts, steps) x slews x "
+                       "backlash arrangement on the micado configuration, stratified towards the hard cases")
+
+SAMPLINGS = ("sobol", "grid", "stratified")
 ON_ZENITH = ("skip", "simulate")
 
 
@@ -239,6 +324,11 @@ class CampaignSpec:
     lanes: int = 512  # wide enough to amortise each tick's per-call overhead over the block (docs/campaigns.md)
     chunk_size: int = 0  # 0: auto (not part of the results, nor of the hash)
     space: tuple[Axis, ...] = ()
+    strata: tuple[Stratum, ...] = ()  # sampling = "stratified": the regions, each with its count
+    pool: int = 262_144  # stratified: candidates drawn from the space to fill the strata and weigh them
+    margin_worst: int = 0  # per stratum (or of the campaign), the worst scenarios whose margins are searched
+    margin_regular: int = 0  # ... and every (n / margin_regular)-th scenario besides
+    margin_factor_max: float = 8.0  # the failing friction factor is searched up to this (above: inf)
     source: str = "default"  # where it came from (not part of the hash)
 
     def axis(self, name: str) -> Axis:
@@ -264,8 +354,10 @@ class CampaignSpec:
 
     def to_dict(self) -> dict:
         """The spec as plain data (campaign.json, results attributes); `from_dict` reads it back."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("space",)}
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("space", "strata")}
         d["space"] = {a.name: a.to_dict() for a in self.space}
+        if self.strata:
+            d["strata"] = [st.to_dict() for st in self.strata]
         return d
 
     def hash_dict(self) -> dict:
@@ -284,7 +376,7 @@ def spec_hash(spec: CampaignSpec, config_fingerprint: str) -> str:
 
 # ------------------------------------------------------------------------------------------ parsing
 
-_TOP = {f.name for f in dataclasses.fields(CampaignSpec)} - {"space", "source"} | {"space"}
+_TOP = {f.name for f in dataclasses.fields(CampaignSpec)} - {"space", "source", "strata"} | {"space", "strata"}
 
 
 def _where(origin, key):
@@ -412,18 +504,23 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
     kw["sampling"] = _choice(origin, "sampling", data.get("sampling", d.sampling), SAMPLINGS)
     kw["on_zenith"] = _choice(origin, "on_zenith", data.get("on_zenith", d.on_zenith), ON_ZENITH)
     kw["compensation"] = _choice(origin, "compensation", data.get("compensation", d.compensation), COMPENSATIONS)
-    for key in ("n", "seed", "draws", "lanes", "chunk_size"):
+    for key in ("n", "seed", "draws", "lanes", "chunk_size", "pool", "margin_worst", "margin_regular"):
         if key in data:
             kw[key] = _number(origin, key, data[key], integer=True)
-    for key in ("exposure", "pre_roll", "zenith_limit", "max_zenith_distance"):
+    for key in ("exposure", "pre_roll", "zenith_limit", "max_zenith_distance", "margin_factor_max"):
         if key in data:
             kw[key] = _number(origin, key, data[key])
     if "space" in data:
         space = data["space"]
         if not isinstance(space, dict) or not space:
             raise CampaignError(f"{_where(origin, 'space')} must be a table of scenario variables")
-    else:
+    else:  # the default sky sweep: its space, strata and margins, unless the file says otherwise
         space = DEFAULT_SPACE
+        if "sampling" not in data:
+            kw["sampling"] = "stratified"
+            data = {"strata": DEFAULT_STRATA, **data}
+            for key, value in DEFAULT_MARGINS.items():
+                kw.setdefault(key, value)
     space = _flatten_space(space, origin)
     for name in sorted(set(space) - set(VARIABLES)):
         var = path_variable(name)
@@ -433,7 +530,83 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
     _check_conflicts(origin, space)
     names = list(VARIABLES) + sorted(n for n in space if n not in VARIABLES)
     kw["space"] = tuple(_axis(origin, name, space[name], kw["sampling"]) for name in names if name in space)
+    if "strata" in data:
+        if kw["sampling"] != "stratified":
+            raise CampaignError(f"{_where(origin, 'strata')}: strata need sampling = \"stratified\" "
+                                f"(sampling is \"{kw['sampling']}\")")
+        kw["strata"] = _strata(origin, data["strata"], names)
+        if "n" not in data:
+            kw["n"] = sum(st.n for st in kw["strata"])
+    elif kw["sampling"] == "stratified":
+        raise CampaignError(f"{_where(origin, 'sampling')}: \"stratified\" needs [[strata]] tables")
     return check_spec(dataclasses.replace(d, **kw), origin, n_given="n" in data, draws_given="draws" in data)
+
+
+def _strata(origin: str, raw: Any, names: list[str]) -> tuple[Stratum, ...]:
+    """[[strata]]: name, n, where = { QUANTITY = { min, max } ... } or a list of such tables (any of them)."""
+    if not isinstance(raw, list) or not raw or not all(isinstance(t, dict) for t in raw):
+        raise CampaignError(f"{_where(origin, 'strata')} must be an array of tables ([[strata]])")
+    quantities = set(names) | set(DERIVED)
+    out, seen = [], set()
+    for i, table in enumerate(raw):
+        key = f"strata[{i}]"
+        unknown = sorted(set(table) - {"name", "n", "where"})
+        if unknown:
+            raise CampaignError(f"{_where(origin, key)}: unknown key '{unknown[0]}' (allowed: name, n, where)")
+        name = table.get("name")
+        if not isinstance(name, str) or not name.strip() or name in seen:
+            raise CampaignError(f"{_where(origin, key + '.name')} must be a non-empty string, unique "
+                                f"(got {name!r})")
+        seen.add(name)
+        if "n" not in table:
+            raise CampaignError(f"{_where(origin, key)}: 'n' missing (scenarios of the stratum)")
+        n = _number(origin, f"{key}.n", table["n"], integer=True)
+        if n < 1:
+            raise CampaignError(f"{_where(origin, key + '.n')} must be >= 1, got {n}")
+        where = table.get("where")
+        last = i == len(raw) - 1
+        if last != (where is None):
+            raise CampaignError(f"{_where(origin, key)}: " + ("the last stratum takes the rest: no 'where'" if last
+                                else "'where' missing (only the last stratum, the rest, has none)"))
+        alts = []
+        for j, alt in enumerate([] if where is None else (where if isinstance(where, list) else [where])):
+            k2 = f"{key}.where" + (f"[{j}]" if isinstance(where, list) else "")
+            if not isinstance(alt, dict) or not alt:
+                raise CampaignError(f"{_where(origin, k2)} must be a table QUANTITY = {{ min, max }}")
+            conds = []
+            for q, rng in alt.items():
+                if q not in quantities:
+                    raise CampaignError(f"{_where(origin, f'{k2}.{q}')}: unknown quantity (a variable of the "
+                                        f"campaign or one of {', '.join(DERIVED)})")
+                if not isinstance(rng, dict) or not rng or set(rng) - {"min", "max"}:
+                    raise CampaignError(f"{_where(origin, f'{k2}.{q}')} must be {{ min = .., max = .. }} "
+                                        "(either or both)")
+                lo = _number(origin, f"{k2}.{q}.min", rng["min"]) if "min" in rng else -math.inf
+                hi = _number(origin, f"{k2}.{q}.max", rng["max"]) if "max" in rng else math.inf
+                if not lo < hi:
+                    raise CampaignError(f"{_where(origin, f'{k2}.{q}')}: min ({lo}) must be < max ({hi})")
+                conds.append(Condition(q, lo, hi))
+            alts.append(tuple(conds))
+        out.append(Stratum(name, n, tuple(alts)))
+    return tuple(out)
+
+
+def _scaled_strata(strata: tuple[Stratum, ...], n: int) -> tuple[Stratum, ...]:
+    """The strata's counts scaled to n in all (largest remainders; each keeps >= 1)."""
+    total = sum(st.n for st in strata)
+    if n < len(strata):
+        raise CampaignError(f"n = {n} is fewer than the {len(strata)} strata (each needs >= 1 scenario)")
+    raw = [st.n * n / total for st in strata]
+    counts = [max(1, math.floor(x)) for x in raw]
+    order = sorted(range(len(strata)), key=lambda i: counts[i] - raw[i])
+    i = 0
+    while sum(counts) != n:
+        j = order[i % len(order)]
+        step = 1 if sum(counts) < n else -1
+        if counts[j] + step >= 1:
+            counts[j] += step
+        i += 1
+    return tuple(dataclasses.replace(st, n=c) for st, c in zip(strata, counts, strict=True))
 
 
 def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = True,
@@ -479,6 +652,21 @@ def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = Tru
         return dataclasses.replace(spec, n=size * spec.draws)
     if draws_given and spec.draws != 1:
         raise CampaignError(f"{_where(origin, 'draws')} applies to sampling = \"grid\" only")
+    for key in ("margin_worst", "margin_regular"):
+        if getattr(spec, key) < 0:
+            raise CampaignError(f"{_where(origin, key)} must be >= 0, got {getattr(spec, key)}")
+    if not spec.margin_factor_max > 1:
+        raise CampaignError(f"{_where(origin, 'margin_factor_max')} must be > 1, got {spec.margin_factor_max}")
+    if spec.sampling == "stratified":
+        if spec.n < 1:
+            raise CampaignError(f"{_where(origin, 'n')} must be >= 1, got {spec.n}")
+        if spec.n != sum(st.n for st in spec.strata):
+            try:
+                spec = dataclasses.replace(spec, strata=_scaled_strata(spec.strata, spec.n))
+            except CampaignError as exc:
+                raise CampaignError(f"{_where(origin, 'n')}: {exc}") from None
+        if spec.pool < spec.n:
+            raise CampaignError(f"{_where(origin, 'pool')} must be >= n ({spec.n}), got {spec.pool}")
     if spec.n < 1:
         raise CampaignError(f"{_where(origin, 'n')} must be >= 1, got {spec.n}")
     return spec
@@ -499,7 +687,7 @@ def resolve_config(config: str, base_dir: Path | None) -> str:
 def load_spec(path: str | Path | None = None) -> CampaignSpec:
     """The campaign in TOML file `path`; None: the default sky sweep."""
     if path is None:
-        return CampaignSpec(space=parse_spec({}).space, source="default")
+        return dataclasses.replace(parse_spec({}), source="default")
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")

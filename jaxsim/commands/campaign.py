@@ -1,15 +1,22 @@
 """Run a Monte-Carlo campaign: many closed-loop field-rotation tracks over the sky and the friction.
 
 Each scenario tracks the preset field-rotation track of one target (declination, hour angle
-at the exposure start) with its own friction (Coulomb/Stribeck scales, position-dependent
-levels, backlash, friction-simulator factor), trajectory errors (pointing error, start delay)
-and sensor-noise seed: from rest over a pre-roll (default 10 s, not evaluated), then the
-exposure (default 120 s). Per scenario: rms, peak-to-valley and max |error| of the encoder
-error, the true instrument error (support twist included), the preset-track error, peak
-velocity and motor torque, pass/fail against 2 arcsec rms and 6 arcsec PtV, and flags with
-their reason (zenith limit, altitude limit, motor saturated, non-finite). The campaign file
-is documented in docs/campaigns.md; examples in campaigns/. Without a file: the default sky
-sweep (micado, 5000 scenarios, Sobol over declination x hour angle x friction draws).
+at the exposure start) with its own friction (Coulomb/Stribeck scales, friction factor, drift
+and step within the exposure, position-dependent levels, backlash or the anti-backlash
+arrangement), trajectory errors (pointing error, start delay), a slew onto the track and its
+sensor-noise seed: over a pre-roll (default 10 s, not evaluated), then the exposure (default
+120 s). Judged, per scenario: the cryostat's error against the preset track, support twist
+included (seed 3.1): rms about the exposure mean <= 2 arcsec and peak-to-valley <= 6 arcsec;
+the mean (a static offset) is reported, not judged. Also: the error budget (servo, support
+twist, cold-structure deflection, encoder graduation, sensor noise), the encoder error (the
+loop's own sensor, a diagnostic), the preset-track error, the settle time after the slew, peak
+velocity and torque, and flags with their reason (zenith limit, altitude limit, motor
+saturated, non-finite). The default sky sweep (micado, 5000 scenarios) is stratified towards
+the hard cases (near the zenith, rate reversals, friction steps, high friction) and weighted
+back to an unbiased pass probability over the sky with its 95 % interval; for the worst
+scenarios of each stratum and a regular subsample, bisection finds the friction factor at
+which each fails and the support stiffness it needs. The campaign file is documented in
+docs/campaigns.md; examples in campaigns/.
 
 Writes DIR/campaign.json (the spec), DIR/chunks/chunk_NNNNN.nc (each finished chunk,
 atomically), then DIR/results.nc (xarray/NetCDF: scenario variables as coordinates, every
@@ -23,10 +30,12 @@ On CPU the chunk's blocks run on --devices host devices (XLA_FLAGS
 (--xla_cpu_prefer_vector_width=512 --xla_cpu_experimental_ynn_fusion_type=), set before
 JAX starts (jaxsim.runtime; flags already in XLA_FLAGS win).
 
-Pictures (jaxsim/campaign/plots.py, unless --no-pictures): DIR/heatmap.png (worst rms over
-declination x hour angle), cdf.png (rms and PtV against 2 and 6 arcsec), zenith.png,
-worst_traces.png (the --traces worst scenarios re-simulated with the trace recorded) and
-DIR/index.html showing them with the summary table.
+Pictures (jaxsim/campaign/plots.py, unless --no-pictures): DIR/heatmap.png (worst cryostat
+rms over declination x hour angle), cdf.png (rms and PtV against 2 and 6 arcsec), zenith.png,
+budget.png (the error budget of the worst scenarios and per stratum), margins.png (failing
+friction factor over the sky, required support stiffness), worst_traces.png (the --traces
+worst scenarios re-simulated with the trace recorded) and DIR/index.html showing them with
+the summary, strata, budget and margins tables.
 
 With --workers K the chunks run on a local Dask cluster (K worker processes, one thread
 each), with --scheduler ADDRESS on an existing one; this process writes every chunk file
@@ -84,7 +93,7 @@ def add_arguments(p):
                        help="run the chunks on the workers of an existing Dask distributed scheduler "
                             "(e.g. tcp://host:8786; they must run the same derot)")
     p.add_argument("--no-pictures", dest="pictures", action="store_false",
-                   help="do not write the pictures (heat map, CDF, worst traces) and index.html")
+                   help="do not write the pictures (heat map, CDF, budget, margins, worst traces) and index.html")
     p.add_argument("--traces", type=nonnegative_int, default=3, metavar="K",
                    help="worst scenarios re-simulated for worst_traces.png (default 3, at most 5; 0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary lines")

@@ -15,19 +15,36 @@ from pathlib import Path
 
 import numpy as np
 
-from ..campaign.spec import VARIABLES, CampaignSpec, check_spec, load_spec
+from ..campaign.spec import VARIABLES, CampaignSpec, check_spec, load_spec, parse_spec
 from .core import Constants, Scenario
 
 TRAIN_SEED = 1  # campaign seed of the training scenarios (Sobol scrambling + noise keys)
 TRAIN_SCENARIOS = 4096  # training scenarios drawn from
 HELD_OUT_SEED = 0  # campaign seed of the held-out scenarios (the default sky sweep's)
+# The environment's default scenario space: the sky and the friction draws of the campaign's base distribution
+# before issue 13 widened it (friction factor 1-4, drifts and steps, slews, graduation errors), which the
+# learned compensators were trained and compared on; their hard regimes are issue 17's.
+ENV_SPACE = {
+    "dec": {"min": -80.0, "max": 20.0}, "ha": {"min": -3.0, "max": 3.0},
+    "coulomb_scale": {"min": 0.8, "max": 1.2}, "stiction_scale": {"min": 0.8, "max": 1.2},
+    "position_friction_amplitude_1": {"min": 0.0, "max": 0.1}, "position_friction_phase_1": {"min": 0.0, "max": 360.0},
+    "position_friction_amplitude_4": {"min": 0.0, "max": 0.1}, "position_friction_phase_4": {"min": 0.0, "max": 360.0},
+    "backlash_width": {"min": 0.0, "max": 20.0}, "pointing_error": {"min": -1.0, "max": 1.0},
+    "start_delay": {"min": 0.0, "max": 1.0},
+}
 
 
 def training_spec(campaign: str | Path | CampaignSpec | None = None, seed: int = TRAIN_SEED,
                   n: int = TRAIN_SCENARIOS, compensation: str | None = None) -> CampaignSpec:
-    """The campaign spec (default: the sky sweep) with the given seed and size (and compensation)."""
-    spec = campaign if isinstance(campaign, CampaignSpec) else load_spec(campaign)
-    kw = {"seed": int(seed), "n": int(n)}
+    """The campaign spec (default: the sky sweep over ENV_SPACE) with the given seed and size (and compensation),
+    sampled plainly (Sobol: a stratified campaign's base distribution, without its strata and margins)."""
+    if campaign is None:
+        spec = parse_spec({"name": "sky-sweep", "config": "micado", "sampling": "sobol", "space": ENV_SPACE},
+                          "the environment's default scenario space")
+    else:
+        spec = campaign if isinstance(campaign, CampaignSpec) else load_spec(campaign)
+    kw = {"seed": int(seed), "n": int(n), "sampling": "sobol" if spec.sampling == "stratified" else spec.sampling,
+          "strata": (), "margin_worst": 0, "margin_regular": 0}
     if compensation is not None:
         kw["compensation"] = compensation
     return check_spec(dataclasses.replace(spec, **kw), "scenario set")

@@ -224,18 +224,22 @@ def test_stratified_estimate_is_unbiased_where_the_truth_is_known():
     weights = {r["name"]: r["weight"] for r in rows}
     # friction_factor >= 3.5 is 1/6 of U(1, 4), less what the near-zenith stratum takes first
     assert weights["high"] == pytest.approx((1 - weights["near_zenith"]) / 6, rel=0.03)
-    # Truth 2: pass iff the exposure stays 3 deg from the zenith: a plain Monte Carlo of the base distribution.
-    from jaxsim.campaign.sampling import classify
+    # Truth 2: pass iff the exposure stays 3 deg from the zenith: a plain Monte Carlo of the base distribution
+    # (pseudo-random, not the pool's Sobol points), over the observable sky.
+    from jaxsim.campaign.tracks import track_zenith_distances
+
+    def exposure_zenith(d):
+        shifted = {**d, "start_delay": d["start_delay"] + spec.pre_roll}  # the exposure alone
+        return track_zenith_distances(spec, shifted, spec.exposure)[0]
 
     rng = np.random.default_rng(1)
-    m = 400_000
+    m = 1_000_000
     mc = {"dec": rng.uniform(-80, 20, m), "ha": rng.uniform(-3, 3, m), "pointing_error": np.zeros(m),
-          "start_delay": np.zeros(m), "friction_drift": np.zeros(m), "friction_step": np.zeros(m)}
-    z = classify(spec, mc)["min_zenith_distance"]
-    truth = float(np.mean(z[z >= spec.zenith_limit] > 3.0))
-    zd = classify(spec, {**{k: design[k] for k in ("dec", "ha", "pointing_error", "start_delay")},
-                         "friction_drift": design["friction_drift"],
-                         "friction_step": design["friction_step"]})["min_zenith_distance"]
+          "start_delay": np.zeros(m)}
+    z = exposure_zenith(mc)
+    z_all = track_zenith_distances(spec, mc, spec.pre_roll + spec.exposure)[0]
+    truth = float(np.mean(z[z_all >= spec.zenith_limit] > 3.0))
+    zd = exposure_zenith({k: design[k] for k in ("dec", "ha", "pointing_error", "start_delay")})
     _, p2, ci2 = strata_summary(plan, _Fake(plan, zd > 3.0))
     assert ci2[0] <= truth <= ci2[1] and p2 == pytest.approx(truth, abs=0.01)
 

@@ -74,7 +74,12 @@ def run_campaign(spec: CampaignSpec, out, executor=None, resume: bool = False, q
                    bar_format=BAR_FORMAT)
         try:
             # closing: an executor's clean-up (cancelling outstanding tasks) runs before its session ends
-            with contextlib.closing(executor.run(plan, todo, progress=bar.update, status=bar.set_postfix_str)) as chunks:
+            def advance(k):  # fractional steps (segments of chunks): their float sum may overshoot the total by a hair
+                k = min(k, bar.total - bar.n)
+                if k > 0:
+                    bar.update(k)
+
+            with contextlib.closing(executor.run(plan, todo, progress=advance, status=bar.set_postfix_str)) as chunks:
                 for index, arrays, wall_s in chunks:
                     results.write_chunk(out, plan, index, arrays, wall_s=wall_s)
         finally:

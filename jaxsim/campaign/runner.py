@@ -41,7 +41,7 @@ from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenari
 from .spec import CampaignSpec
 from .tracks import slew_durations
 
-TRACK_BLOCK = 1000  # ticks of the preset-track error evaluated at once
+TRACK_STRIDE = 100  # ticks between exact evaluations of the preset-track error (between: cubic Hermite)
 SEGMENT_LONGEST = 10_000  # ticks per jitted call at most (progress granularity)
 SEGMENT_SHORTEST = 500
 
@@ -113,18 +113,50 @@ def _jitted():
 
     @partial(jax.jit, static_argnames=("n_samples",))
     def track(dec, ha, pointing, delay, step, n_samples):
-        # The preset-track error at every tick of the exposure, TRACK_BLOCK ticks at a time (memory).
-        def body(i, acc):
-            j = i * TRACK_BLOCK + jnp.arange(TRACK_BLOCK)
-            valid = j < n_samples
-            tau = j.astype(dec.dtype) * step
-            e = jax.vmap(lambda d, h, p, s: commanded_minus_true_field(d, h, tau, p, s))(dec, ha, pointing, delay)
-            return (acc[0] + jnp.sum(jnp.where(valid, e * e, 0.0), axis=1),
-                    jnp.maximum(acc[1], jnp.max(jnp.where(valid, e, -jnp.inf), axis=1)),
-                    jnp.minimum(acc[2], jnp.min(jnp.where(valid, e, jnp.inf), axis=1)))
+        # The preset-track error over the exposure's ticks without evaluating it at each: exactly, with its rate
+        # (forward mode), at knots TRACK_STRIDE ticks apart, a cubic Hermite polynomial p(u) = sum a_k u^k in
+        # between. The error changes on the scale of minutes (a hundred seconds at the zenith limit), so over
+        # 0.1 s the interpolation error is ~(0.1 s / 100 s)^4 relative. Per interval, the sum of p^2 over its
+        # ticks u_j = j / S is a^T G a (G = V^T V, V_jk = u_j^k: constants), and its extremes lie at its first
+        # or last tick or where p' = 0 (within half a tick's curvature of the ticks' own).
+        S = TRACK_STRIDE
+        n_int = -(-n_samples // S)
+        m_last = n_samples - (n_int - 1) * S  # ticks of the last interval
 
-        init = (jnp.zeros_like(dec), jnp.full_like(dec, -jnp.inf), jnp.full_like(dec, jnp.inf))
-        s2, hi, lo = jax.lax.fori_loop(0, -(-n_samples // TRACK_BLOCK), body, init)
+        def f(u):
+            return jax.vmap(lambda d, h, p, s: commanded_minus_true_field(d, h, u, p, s))(dec, ha, pointing, delay)
+
+        tau = jnp.arange(n_int + 1, dtype=dec.dtype) * (S * step)
+        e, de = jax.jvp(f, (tau,), (jnp.ones_like(tau),))  # (lanes, knots): rad, rad/s
+        H = S * step
+        e0, e1, d0, d1 = e[:, :-1], e[:, 1:], H * de[:, :-1], H * de[:, 1:]
+        a = jnp.stack([e0, d0, 3 * (e1 - e0) - 2 * d0 - d1, 2 * (e0 - e1) + d0 + d1], axis=-1)  # (lanes, n_int, 4)
+        counts = np.full(n_int, S)
+        counts[-1] = m_last
+
+        def gram(m):
+            v = (np.arange(m) / S)[:, None] ** np.arange(4)
+            return v.T @ v
+
+        G = jnp.asarray(np.stack([gram(S), gram(m_last)]))[(counts != S).astype(int)]  # (n_int, 4, 4)
+        s2 = jnp.einsum("lik,ikm,lim->l", a, G, a)
+        u_end = jnp.asarray((counts - 1) / S, dec.dtype)  # each interval's last tick
+        # p'(u) = a1 + 2 a2 u + 3 a3 u^2 = 0
+        qa, qb, qc = 3 * a[..., 3], 2 * a[..., 2], a[..., 1]
+        disc = jnp.maximum(qb * qb - 4 * qa * qc, 0.0)
+        safe = jnp.where(jnp.abs(qa) > 0, qa, 1.0)
+        roots = [(-qb + sgn * jnp.sqrt(disc)) / (2 * safe) for sgn in (1.0, -1.0)]
+        roots.append(-qc / jnp.where(jnp.abs(qb) > 0, qb, 1.0))  # p' linear where a3 = 0
+
+        def p(u):
+            return a[..., 0] + u * (a[..., 1] + u * (a[..., 2] + u * a[..., 3]))
+
+        cand = [p(jnp.zeros_like(u_end)), p(jnp.broadcast_to(u_end, qa.shape))]
+        for r in roots:
+            inside = (r > 0) & (r < u_end)
+            cand.append(jnp.where(inside, p(jnp.clip(r, 0.0, u_end)), e0))
+        hi = jnp.max(jnp.stack([jnp.max(c, axis=1) for c in cand]), axis=0)
+        lo = jnp.min(jnp.stack([jnp.min(c, axis=1) for c in cand]), axis=0)
         return jnp.sqrt(s2 / n_samples), hi - lo, jnp.maximum(jnp.abs(hi), jnp.abs(lo))
 
     _JIT = {"start": start, "advance": advance, "restart": restart, "track": track}

@@ -82,7 +82,10 @@ def _design(spec: CampaignSpec, n: int) -> dict[str, np.ndarray]:
 
 # ------------------------------------------------------------------------------------- stratified
 
-RATE_SAMPLES = 61  # points along an exposure where the field rate is evaluated (2 s apart over 120 s)
+# Points along an exposure where the field rate is evaluated (10 s apart over 120 s). The rate changes on
+# the scale of minutes except within a few deg of the zenith, which the near-zenith stratum takes first; and
+# the estimate stays unbiased whatever the classifier's accuracy (the weights come from the same classifier).
+RATE_SAMPLES = 13
 
 
 def classify(spec: CampaignSpec, design: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -98,6 +98,13 @@ def test_existing_scheduler_through_the_cli_resume_and_pictures(tiny):
     index = (out / INDEX).read_text(encoding="utf-8")
     assert all(f'src="{name}"' in index for name in (HEATMAP, CDF, ZENITH, TRACES))
     assert "encoder rms [arcsec]" in index and "worst scenarios" in index
+    # A finished campaign resumed: nothing computed, the pictures kept (not re-simulated) unless --redraw.
+    stamp = (out / TRACES).stat().st_mtime_ns
+    assert main(["campaign", "--resume", str(out), "--quiet"]) == 0
+    assert (out / TRACES).stat().st_mtime_ns == stamp
+    assert json.loads((out / SUMMARY).read_text(encoding="utf-8"))["chunks"]["computed"] == 0
+    assert main(["campaign", "--resume", str(out), "--quiet", "--redraw", "--traces", "1"]) == 0
+    assert (out / TRACES).stat().st_mtime_ns != stamp
     # The worst traces are the campaign's scenarios: same parameters, same noise, same rms.
     traces = worst_traces(ds, spec_of(ds), 3)
     worst = [w["scenario"] for w in summary["worst"][:3]]

@@ -94,6 +94,8 @@ def add_arguments(p):
                             "(e.g. tcp://host:8786; they must run the same derot)")
     p.add_argument("--no-pictures", dest="pictures", action="store_false",
                    help="do not write the pictures (heat map, CDF, budget, margins, worst traces) and index.html")
+    p.add_argument("--redraw", action="store_true",
+                   help="with --resume of a finished campaign: draw the pictures again (default: keep them)")
     p.add_argument("--traces", type=nonnegative_int, default=3, metavar="K",
                    help="worst scenarios re-simulated for worst_traces.png (default 3, at most 5; 0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary lines")
@@ -131,7 +133,10 @@ def execute(args):
         out = out or Path(args.out or Path("out") / spec.name)
         result = run_campaign(spec, out, resume=bool(args.resume), quiet=args.quiet, log=log, workers=args.workers,
                               scheduler=args.scheduler)
-        if getattr(args, "pictures", True):
+        complete = bool(args.resume) and result.computed_chunks == 0
+        if complete and (Path(out) / "index.html").exists() and not getattr(args, "redraw", False):
+            log(f"already complete: nothing computed; the pictures in {out} are kept (--redraw draws them again)")
+        elif getattr(args, "pictures", True):
             _pictures(result, out, spec, getattr(args, "traces", 3), log)
         return result, out
     except CampaignError as exc:

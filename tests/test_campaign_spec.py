@@ -74,6 +74,8 @@ def test_shipped_campaigns_parse_and_plan(name):
     ('sampling = "grid"\nn = 7\n[space]\ndec = { values = [-10.0, 0.0] }', "n = 7 is not a multiple of the grid size 2"),
     ('sampling = "grid"\nn = 8\ndraws = 3\n[space]\ndec = { values = [-10.0, 0.0] }', "n = 8 disagrees with draws = 3"),
     ("draws = 2", "draws applies to sampling = \"grid\" only"),
+    ('sampling = "grid"\nmargin_worst = -3\n[space]\ndec = { values = [-10.0, 0.0] }', "margin_worst must be >= 0"),
+    ("margin_factor_max = 0.5", "margin_factor_max must be > 1"),
     ("n = [", "not valid TOML"),
 ])
 def test_spec_errors_name_the_key(tmp_path, text, key):
@@ -87,6 +89,8 @@ def test_spec_errors_name_the_key(tmp_path, text, key):
     ('config = "emps"', "config: emps is a linear axis"),
     ("exposure = 1.0005", "exposure = 1.0005 s is not a whole number of controller periods"),
     ("[space]\ncoulomb_scale = 3.0", "space.coulomb_scale / space.stiction_scale: scenario 0 has Fc"),
+    ("[space]\nfriction_drift = -0.9\nfriction_step = -0.9", "drives the friction level to -0.8 x"),
+    ("[space]\nanti_backlash = { values = [0, 1] }", "space.anti_backlash: it replaces the free gap"),
 ])
 def test_plan_errors_name_the_key(tmp_path, text, key):
     with pytest.raises(CampaignError) as exc:

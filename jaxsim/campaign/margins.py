@@ -9,8 +9,10 @@ per step (runner.simulate_inputs), each step a full pre-roll + exposure:
 
 - `failing_friction_factor` (1): the friction factor (the campaign's friction_factor: Fc, Fs and
   Fv together, seed 6.3.3.1) at which the scenario stops meeting the requirement (cryostat rms
-  <= 2 and PtV <= 6 arcsec, unsaturated, finite), everything else of the scenario kept. inf: it
-  still passes at margin_factor_max; 0: it fails already at 1 / margin_factor_max of its friction.
+  <= 2 and PtV <= 6 arcsec, unsaturated, finite), everything else of the scenario kept, searched
+  over [1 / margin_factor_max, margin_factor_max] (absolute factors). inf: it still passes at
+  margin_factor_max; 0: it fails already at 1 / margin_factor_max; NaN for a scenario whose own
+  factor is 0 (no friction to scale).
 - `required_support_stiffness` (N m/rad): the smallest support stiffness k_S (damping at a constant
   ratio, as the support_stiffness variable) with which it still passes, searched over
   [k_S / STIFFNESS_SPAN, k_S x STIFFNESS_SPAN] around its own. inf: it fails even at the top;
@@ -80,6 +82,8 @@ def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray
     if "support" not in plan.params:
         raise ValueError(f"{plan.config.name} has no [support]: no support stiffness to search")
     own_f = plan.design["friction_factor"][ids]
+    frictionless = own_f <= 0  # nothing to scale: NaN
+    own_f = np.where(frictionless, 1.0, own_f)
     k0 = float(plan.params["support"]["stiffness"])
     own_k = np.where(plan.design["support_stiffness"][ids] > 0, plan.design["support_stiffness"][ids], k0)
     # log brackets [lo, hi] per lane: the scenario's own value is one end (its campaign result says which),
@@ -88,7 +92,7 @@ def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray
     if progress:
         progress(1)
     span_f = math.log(spec.margin_factor_max)
-    lf = np.log(np.maximum(own_f, 1e-12))
+    lf = np.clip(np.log(own_f), -span_f, span_f)  # the bracket's own end inside the searched range
     f_lo, f_hi = np.where(passed, lf, -span_f), np.where(passed, span_f, lf)
     lk = np.log(own_k)
     span_k = math.log(STIFFNESS_SPAN)
@@ -115,7 +119,8 @@ def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray
         if progress:
             progress(1)
     # the failing factor: the bracket's failing end (friction); the needed stiffness: its passing end
-    out["failing_friction_factor"] = np.where(f_inf, np.inf, np.where(f_zero, 0.0, np.exp(f_hi)))
+    out["failing_friction_factor"] = np.where(frictionless, np.nan,
+                                              np.where(f_inf, np.inf, np.where(f_zero, 0.0, np.exp(f_hi))))
     out["required_support_stiffness"] = np.where(k_inf, np.inf, np.where(k_bottom, np.exp(k_lo), np.exp(k_hi)))
     return out
 

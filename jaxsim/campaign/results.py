@@ -281,7 +281,9 @@ def strata_summary(plan: Plan, ds) -> tuple[list[dict], float | None, list[float
     Stratified estimate p = sum_s w_s p_s over the strata's weights w_s (their shares of the observable
     pool; jaxsim.campaign.sampling). Its variance: sum_s w_s^2 p~_s (1 - p~_s) / n_s, with p~_s = (k_s + 1) /
     (n_s + 2) so that a stratum that passed or failed throughout still counts, plus the weights' own
-    (a multinomial of the pool): (sum_s w_s p_s^2 - p^2) / pool. Normal interval, clipped to [0, 1].
+    (a multinomial of the pool): (sum_s w_s p_s^2 - p^2) / N_obs (the pool's observable candidates). Normal
+    interval, clipped to [0, 1]. The pass probability is over the observable sky (the limits' tracks are not
+    observed).
     Scenarios not simulated (flagged by a limit) count as not passing. Without strata: one, 'all'."""
     spec = plan.spec
     names = [st.name for st in spec.strata] if spec.strata else ["all"]
@@ -435,7 +437,7 @@ def format_strata(summary: dict) -> list[str]:
     if len(strata) < 2:
         return []
     p, ci = summary["pass_probability_sky"], summary["pass_probability_sky_ci95"]
-    lines = [f"pass probability over the base distribution (strata weighted): {100 * p:.2f} % "
+    lines = [f"pass probability over the observable sky of the base distribution (strata weighted): {100 * p:.2f} % "
              f"(95 % interval {100 * ci[0]:.2f} .. {100 * ci[1]:.2f} %)",
              f"{'stratum':>22s} {'n':>6s} {'weight [%]':>10s} {'pass [%]':>9s} {'95 % interval [%]':>18s} "
              f"{'rms p50 [arcsec]':>16s} {'rms max':>8s} {'worst':>6s}"]

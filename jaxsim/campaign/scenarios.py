@@ -198,6 +198,18 @@ def make_plan(spec: CampaignSpec) -> Plan:
     else:
         design = sample_design(spec)
         stratum, weight = np.zeros(spec.n, np.int32), np.full(spec.n, 1.0 / spec.n)
+    if "friction_scale" in model.effects and _active(spec, ["friction_drift", "friction_step"], 0.0):
+        d, st = design["friction_drift"], design["friction_step"]
+        low = np.minimum(1 + d / 2 + st, 1 + d + st)
+        if (low <= 0).any():
+            i = int(np.argmin(low))
+            raise CampaignError(f"{origin}: space.friction_drift / space.friction_step: scenario {i} drives the "
+                                f"friction level to {low[i]:.3g} x (drift {d[i]:g}, step {st[i]:g}); narrow them")
+        if spec.exposure <= 2 * STEP_WIDTH:
+            raise CampaignError(f"{origin}: exposure: a friction drift or step needs an exposure > {2 * STEP_WIDTH} s")
+    if _active(spec, ["anti_backlash"], 0.0) and not _named_active(spec, "backlash"):
+        raise CampaignError(f"{origin}: space.anti_backlash: it replaces the free gap of backlash_width, which "
+                            "[space] leaves at 0; give backlash_width a range or value too")
     slew = slew_durations(design)
     if slew.max() > spec.pre_roll:
         i = int(np.argmax(slew))

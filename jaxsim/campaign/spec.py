@@ -634,6 +634,11 @@ def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = Tru
     if amplitude >= 1:
         raise CampaignError(f"{_where(origin, 'space.position_friction_amplitude_1')}: the amplitudes A_1..A_4 "
                             f"may reach {amplitude:g} together; their sum must stay < 1 (friction levels > 0)")
+    for key in ("margin_worst", "margin_regular"):
+        if getattr(spec, key) < 0:
+            raise CampaignError(f"{_where(origin, key)} must be >= 0, got {getattr(spec, key)}")
+    if not spec.margin_factor_max > 1:
+        raise CampaignError(f"{_where(origin, 'margin_factor_max')} must be > 1, got {spec.margin_factor_max}")
     if spec.sampling == "grid":
         size = spec.grid_size()
         if not spec.grid_axes():
@@ -652,11 +657,6 @@ def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = Tru
         return dataclasses.replace(spec, n=size * spec.draws)
     if draws_given and spec.draws != 1:
         raise CampaignError(f"{_where(origin, 'draws')} applies to sampling = \"grid\" only")
-    for key in ("margin_worst", "margin_regular"):
-        if getattr(spec, key) < 0:
-            raise CampaignError(f"{_where(origin, key)} must be >= 0, got {getattr(spec, key)}")
-    if not spec.margin_factor_max > 1:
-        raise CampaignError(f"{_where(origin, 'margin_factor_max')} must be > 1, got {spec.margin_factor_max}")
     if spec.sampling == "stratified":
         if spec.n < 1:
             raise CampaignError(f"{_where(origin, 'n')} must be >= 1, got {spec.n}")

@@ -26,4 +26,15 @@ def window_stats(t, error_rad, start=-np.inf, stop=np.inf) -> dict:
 
 
 def meets_requirement(stats: dict) -> bool:
-    return stats["rms"] <= REQUIREMENT_RMS_ARCSEC and stats["ptv"] <= REQUIREMENT_PTV_ARCSEC
+    return bool(meets(stats["rms"], stats["ptv"]))
+
+
+def meets(rms, ptv):
+    """rms <= 2 and PtV <= 6 arcsec (seed Table 2), elementwise (NaN: not met)."""
+    return (np.asarray(rms) <= REQUIREMENT_RMS_ARCSEC) & (np.asarray(ptv) <= REQUIREMENT_PTV_ARCSEC)
+
+
+def requirement_ratio(rms, ptv):
+    """max(rms / 2 arcsec, PtV / 6 arcsec), elementwise: <= 1 meets the requirement, 1 / it is the margin
+    factor on the error."""
+    return np.maximum(np.asarray(rms) / REQUIREMENT_RMS_ARCSEC, np.asarray(ptv) / REQUIREMENT_PTV_ARCSEC)

@@ -24,6 +24,7 @@ from . import ARCSEC
 from .controller import ControllerState, controller_step, initial_controller_state
 from .fastmath import runtime_one, stored
 from .mechanics import dot
+from .metrics import REQUIREMENT_RMS_ARCSEC
 from .params import as_params
 from .plant import (
     PlantState,
@@ -136,7 +137,7 @@ class Summary(NamedTuple):
     last_unsettled: jnp.ndarray
 
 
-SETTLE_BAND = 2.0 * ARCSEC  # rad: 2 arcsec, the requirement's rms (seed Table 2)
+SETTLE_BAND = REQUIREMENT_RMS_ARCSEC * ARCSEC  # rad: the requirement's rms, 2 arcsec (seed Table 2)
 
 
 def initial_summary(dtype) -> Summary:

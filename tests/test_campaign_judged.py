@@ -153,13 +153,11 @@ def test_graduation_error_follows_the_track_and_can_fail_the_requirement(mixed, 
     _, _, spec, result = mixed
     ds = result.dataset
     plan, tr = _recorded(spec, range(spec.n))
-    t = np.arange(plan.n_pre + plan.n_exp) * plan.model.dt
     for i in range(spec.n):
         a = float(ds["encoder_graduation_error"].values[i])
         theta = np.asarray(tr.theta_ref[i], np.float64)  # the bearing is on the track to arcsec: m dtheta < 0.1 rad
         e = a * np.cos(20000.0 * theta[plan.n_pre:])
         assert float(ds["budget_graduation_rms"].values[i]) == pytest.approx(float(np.std(e)), rel=0.03)
-        assert t[-1] > 0
     # A graduation error of 6 arcsec, which the loop servoes into the bearing, fails the requirement.
     text = MIXED.replace("encoder_graduation_error = { min = 0.5, max = 1.0 }", "encoder_graduation_error = 6.0") \
         .replace('name = "mixed"', 'name = "graduated"')

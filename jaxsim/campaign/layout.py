@@ -3,6 +3,7 @@
     DIR/campaign.json          MANIFEST: the spec, its hash, the chunk layout (written first)
     DIR/chunks/chunk_00042.nc  chunk_path(DIR, 42): one finished chunk, NetCDF
     DIR/results.nc             RESULTS: every scenario, METRICS and STATES as variables
+    DIR/margins.nc             MARGINS: the margin search's results (merged into results.nc)
     DIR/summary.json           SUMMARY
 
 Chunk c holds scenarios c*chunk_size ... (chunk_ids); the automatic chunk size comes from the
@@ -22,6 +23,7 @@ from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
 MANIFEST = "campaign.json"
 CHUNKS = "chunks"
 RESULTS = "results.nc"
+MARGINS = "margins.nc"  # the margin search's results (jaxsim.campaign.margins), reused on resume
 SUMMARY = "summary.json"
 FORMAT = "derot-campaign"
 FORMAT_VERSION = 1
@@ -71,6 +73,15 @@ METRICS = {  # name -> (unit, meaning); every one a variable of the results
     "saturated_fraction": ("1", "fraction of the exposure's ticks with the torque command at torque_max"),
     "min_zenith_distance": ("deg", "smallest zenith distance of the preset track (pre-roll + exposure)"),
     "max_zenith_distance": ("deg", "largest zenith distance of the preset track"),
+}
+MARGIN_METRICS = {  # the margin search's variables of results.nc (jaxsim.campaign.margins): name -> (unit, meaning)
+    "failing_friction_factor": ("1", "the friction factor (the campaign variable: Fc, Fs, Fv together) at which the "
+                                     "scenario stops meeting the requirement, searched over [1/F, F] (F: the spec's "
+                                     "margin_factor_max); inf: it still passes at F, 0: it fails already at 1/F, "
+                                     "NaN: not searched (or no friction to scale)"),
+    "required_support_stiffness": ("N m/rad", "the smallest support (BF) stiffness k_S with which the scenario meets "
+                                              "the requirement, searched over its own / 100 .. x 100; inf: none up "
+                                              "to the top, NaN: not searched"),
 }
 STATES = {
     "simulated": "the scenario was simulated (not skipped by the zenith or altitude limit)",

@@ -53,39 +53,37 @@ def margin_scenarios(plan, ds) -> np.ndarray:
 
 
 def _passes(plan, summaries) -> np.ndarray:
-    from .runner import judge, summary_metrics
+    from ..metrics import meets
+    from .runner import summary_metrics
 
     m = summary_metrics(summaries, float(plan.params["motor"]["torque_max"]))
-    return m["finite"] & ~m["saturated"] & judge(m["cryostat_rms"], m["cryostat_ptv"])
+    return m["finite"] & ~m["saturated"] & meets(m["cryostat_rms"], m["cryostat_ptv"])
 
 
 def _with(plan, ids, friction_gain, stiffness):
     """scenario_inputs of `ids` with the friction levels x `friction_gain` and the support stiffness set."""
-    from .scenarios import scenario_inputs
+    from .scenarios import scenario_inputs, support_leaves
 
     varying, pp_var, keys = scenario_inputs(plan, ids)
     varying["friction"] = {k: v * friction_gain for k, v in varying["friction"].items()}
-    k0, d0 = float(plan.params["support"]["stiffness"]), float(plan.params["support"]["damping"])
-    varying["support"] = {"stiffness": stiffness, "damping": d0 * np.sqrt(stiffness / k0)}
+    varying["support"] = support_leaves(plan.params, stiffness)
     return varying, pp_var, keys
 
 
 def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray]:
     """{failing_friction_factor, required_support_stiffness}: (len(ids),) arrays (see the module)."""
     from .runner import simulate_inputs
+    from .scenarios import support_stiffness
 
     spec = plan.spec
     n = len(ids)
     out = {"failing_friction_factor": np.full(n, np.nan), "required_support_stiffness": np.full(n, np.nan)}
     if n == 0:
         return out
-    if "support" not in plan.params:
-        raise ValueError(f"{plan.config.name} has no [support]: no support stiffness to search")
     own_f = plan.design["friction_factor"][ids]
     frictionless = own_f <= 0  # nothing to scale: NaN
     own_f = np.where(frictionless, 1.0, own_f)
-    k0 = float(plan.params["support"]["stiffness"])
-    own_k = np.where(plan.design["support_stiffness"][ids] > 0, plan.design["support_stiffness"][ids], k0)
+    own_k = support_stiffness(plan.params, plan.design["support_stiffness"][ids])  # make_plan: [support] exists
     # log brackets [lo, hi] per lane: the scenario's own value is one end (its campaign result says which),
     # the far end is tried first.
     passed = np.asarray(_passes_at(plan, ids, np.ones(n), own_k, simulate_inputs), bool)
@@ -157,8 +155,6 @@ def _pair(plan, ids, gain, stiffness, own_k, simulate_inputs):
     return p[:len(ids)], p[len(ids):]
 
 
-MARGINS_FILE = "margins.nc"
-
 
 def load_or_search(out, plan, ds, log=None, quiet=False):
     """DIR/margins.nc when it belongs to this spec (a resumed, finished campaign), else searched and written."""
@@ -167,30 +163,33 @@ def load_or_search(out, plan, ds, log=None, quiet=False):
     import xarray as xr
 
     from ..files import atomic_write
+    from .layout import ENGINE, MARGINS
 
-    path = Path(out) / MARGINS_FILE
+    path = Path(out) / MARGINS
     if path.exists():
         try:
-            with xr.open_dataset(path, engine="netcdf4") as old:
+            with xr.open_dataset(path, engine=ENGINE) as old:
                 old = old.load()
             if old.attrs.get("spec_hash") == plan.hash and old.sizes.get("scenario") == ds.sizes["scenario"]:
                 return old
         except Exception:  # noqa: BLE001 - an unreadable file is searched again
             pass
     found = margins_dataset(plan, ds, log, quiet)
-    atomic_write(path, lambda tmp: found.to_netcdf(tmp, engine="netcdf4"))
+    atomic_write(path, lambda tmp: found.to_netcdf(tmp, engine=ENGINE))
     return found
 
 
 def margins_dataset(plan, ds, log=None, quiet=False):
-    """The margins of the campaign's chosen scenarios as a Dataset over all scenarios (NaN where not searched):
-    read from DIR/margins.nc when it belongs to this spec, else searched."""
+    """The margins of the campaign's chosen scenarios searched, as a Dataset over all its scenarios (NaN where
+    not searched)."""
     import xarray as xr
     from tqdm import tqdm
 
+    from .layout import MARGIN_METRICS
+
     ids = margin_scenarios(plan, ds)
     n = int(ds.sizes["scenario"])
-    full = {k: np.full(n, np.nan) for k in ("failing_friction_factor", "required_support_stiffness")}
+    full = {k: np.full(n, np.nan) for k in MARGIN_METRICS}
     if len(ids):
         (log or (lambda m: None))(f"margins: bisection on {len(ids)} scenarios ({steps()} batches of "
                                   f"{2 * len(ids)} lanes)")
@@ -201,10 +200,6 @@ def margins_dataset(plan, ds, log=None, quiet=False):
             bar.close()
         for k, v in found.items():
             full[k][ids] = v
-    units = {"failing_friction_factor": ("1", "friction factor at which the scenario fails (NaN: not searched, "
-                                              "inf: passes at margin_factor_max, 0: fails at its inverse); "
-                                              "jaxsim.campaign.margins"),
-             "required_support_stiffness": ("N m/rad", "smallest support stiffness k_S with which the scenario "
-                                                       "passes (NaN: not searched, inf: none up to x100)")}
-    return xr.Dataset({k: ("scenario", v, {"units": units[k][0], "meaning": units[k][1]}) for k, v in full.items()},
+    return xr.Dataset({k: ("scenario", v, {"units": MARGIN_METRICS[k][0], "meaning": MARGIN_METRICS[k][1]})
+                       for k, v in full.items()},
                       coords={"scenario": ds["scenario"].values}, attrs={"spec_hash": plan.hash})

@@ -43,8 +43,10 @@ import numpy as np
 
 from ..files import atomic_write
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
-from .layout import BODIES, BUDGET_TERMS, JUDGED_ON, MANIFEST, SUMMARY
+from .layout import BODIES, BUDGET_TERMS, JUDGED_ON, MANIFEST, MARGIN_METRICS, SUMMARY
+from .results import worst_rows
 from .scenarios import FLAG_BITS
+from .spec import CampaignSpec
 
 HEATMAP, CDF, ZENITH, TRACES, INDEX = "heatmap.png", "cdf.png", "zenith.png", "worst_traces.png", "index.html"
 BUDGET, MARGINS = "budget.png", "margins.png"
@@ -55,8 +57,6 @@ MAX_GRID_VALUES = 40  # a variable with at most this many distinct values keeps 
 BUDGET_WORST = 12  # scenarios in the budget's left panel
 BUDGET_BANDS = 6  # declination bands of the budget's right panel when the design has no strata
 LOG_SPAN = 30.0  # a bar axis spanning more than this factor goes logarithmic
-FRICTION_FACTOR_MAX = 8.0  # the failing friction factor's search bracket 1/F..F when the spec does not say
-# (CampaignSpec.margin_factor_max; inf: passes at F, 0: fails already at 1/F)
 DPI = 110
 RMS, PTV, MEAN = f"{JUDGED_ON}_rms", f"{JUDGED_ON}_ptv", f"{JUDGED_ON}_mean"  # the judged body's variables
 JUDGED = JUDGED_ON.replace("_", " ")  # "cryostat", for labels
@@ -69,17 +69,6 @@ FLAG_STYLE = {  # flag -> (marker, colour, label)
 }
 TERM_COLOURS = dict(zip(BUDGET_TERMS, ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"),
                         strict=False))
-MARGIN_TEXT = {  # summary["margins"] key -> (label, unit, meaning)
-    "failing_friction_factor": (
-        "failing friction factor", "1",
-        "the friction factor (the campaign variable: Fc, Fs, Fv together) at which the scenario stops meeting "
-        "the requirement, searched from its own up to F or down to 1/F (F: the spec's margin_factor_max); inf: "
-        "it still passes at F, 0: it fails already at 1/F"),
-    "required_support_stiffness": (
-        "required support stiffness", "N m/rad",
-        "the smallest support (BF) torsional stiffness with which the scenario meets the requirement, searched "
-        "over its own / 100 .. x 100; inf: none up to the top"),
-}
 MARGIN_STATS = ("min", "p10", "p50", "p90", "p99", "max")  # the order of their columns
 
 
@@ -116,23 +105,6 @@ def _values(ds, name: str) -> np.ndarray | None:
 def _varies(x: np.ndarray) -> bool:
     x = x[np.isfinite(x)]
     return x.size > 1 and float(x.max()) > float(x.min())
-
-
-def _ratio(ds) -> np.ndarray:
-    """The requirement ratio max(rms / 2, PtV / 6) per scenario (computed where the results lack it)."""
-    ratio = _values(ds, "requirement_ratio")
-    if ratio is None:
-        ratio = np.maximum(_values(ds, RMS) / REQUIREMENT_RMS_ARCSEC, _values(ds, PTV) / REQUIREMENT_PTV_ARCSEC)
-    return ratio
-
-
-def _worst_rows(ds, k: int) -> list[int]:
-    """Row indices of the k simulated scenarios of largest requirement ratio, non-finite ones first (the
-    order of results.worst_scenarios, computed here: the summary keeps only its 10 worst)."""
-    sim = _bool(ds, "simulated")
-    ratio = _ratio(ds)
-    key = np.where(np.isfinite(ratio), ratio, np.inf)
-    return [int(i) for i in np.argsort(-key, kind="stable") if sim[i]][:k]
 
 
 # ------------------------------------------------------------------------------------------ cells
@@ -423,8 +395,8 @@ def budget(ds, summary: dict, path: Path, title: str) -> Path | None:
     if terms is None or not sim.any():
         return None
     rms = np.asarray(ds[RMS].values, np.float64)
-    ratio = _ratio(ds)
-    rows = _worst_rows(ds, BUDGET_WORST)
+    ratio = np.asarray(ds["requirement_ratio"].values, np.float64)
+    rows = worst_rows(ds, BUDGET_WORST)
     worst = [(f"{int(ds['scenario'].values[i])} " + (f"(ratio {ratio[i]:.2f})" if np.isfinite(ratio[i])
                                                      else "(non-finite)"),
               {t: terms[t][i] for t in BUDGET_TERMS}, rms[i]) for i in rows]
@@ -466,7 +438,8 @@ def budget(ds, summary: dict, path: Path, title: str) -> Path | None:
 # ----------------------------------------------------------------------------------------- margins
 
 def _friction_bracket(ds) -> tuple[float, float]:
-    top = float(json.loads(ds.attrs.get("spec", "{}")).get("margin_factor_max") or FRICTION_FACTOR_MAX)
+    # the search's bracket 1/F..F (inf: passes at F, 0: fails already at 1/F); F the spec's, else the default
+    top = float(json.loads(ds.attrs.get("spec", "{}")).get("margin_factor_max") or CampaignSpec.margin_factor_max)
     return 1.0 / top, top
 
 
@@ -794,7 +767,8 @@ def _margins_section(summary: dict) -> str:
     parts = ["<h2>Margins</h2>"]
     nominal = summary.get("support_stiffness_nominal")
     for name, stats in found.items():
-        label, unit, meaning = MARGIN_TEXT.get(name, (name.replace("_", " "), "?", ""))
+        label = name.replace("_", " ")
+        unit, meaning = MARGIN_METRICS.get(name, ("?", ""))
         keys = [k for k in MARGIN_STATS if k in stats]
         header = ["searched [scenarios]", "inf [scenarios]", *(f"{k} [{unit}]" for k in keys)]
         row = [_fmt(stats.get("n")), _fmt(stats.get("n_inf")), *(_fmt(stats.get(k)) for k in keys)]

@@ -237,13 +237,21 @@ def flag_names(flags: int) -> list[str]:
     return [name for name, bit in FLAG_BITS.items() if flags & bit]
 
 
-def worst_scenarios(ds, k: int = 10, among=None) -> list[dict]:
-    """The k simulated scenarios furthest from the requirement (largest requirement_ratio, non-finite ones
-    first), with their parameters; `among`: a boolean mask of the candidates (default: all)."""
-    sim = ds["simulated"].values if among is None else ds["simulated"].values & among
+def worst_rows(ds, k: int, among=None) -> list[int]:
+    """Row indices of the k simulated scenarios furthest from the requirement (largest requirement_ratio,
+    non-finite ones first); `among`: a boolean mask of the candidates (default: all)."""
+    sim = np.asarray(ds["simulated"].values, bool)
+    if among is not None:
+        sim = sim & among
     ratio = ds["requirement_ratio"].values
     key = np.where(np.isfinite(ratio), ratio, np.inf)
-    order = [i for i in np.argsort(-key, kind="stable") if sim[i]][:k]
+    return [int(i) for i in np.argsort(-key, kind="stable") if sim[i]][:k]
+
+
+def worst_scenarios(ds, k: int = 10, among=None) -> list[dict]:
+    """The rows of `worst_rows` with their metrics and parameters."""
+    ratio = ds["requirement_ratio"].values
+    order = worst_rows(ds, k, among)
     names = [n for n in ds.coords if n in VARIABLES or not isinstance(path_variable(n), str)]
     rows = []
     for i in order:

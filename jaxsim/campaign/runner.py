@@ -34,7 +34,7 @@ from functools import partial
 import numpy as np
 
 from .. import ARCSEC
-from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from ..metrics import meets, requirement_ratio
 from ..params import merge
 from .layout import BODIES, BUDGET_TERMS, METRICS, auto_chunk_size, chunk_ids, n_chunks
 from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenario_inputs
@@ -222,7 +222,7 @@ def run_chunk(spec: CampaignSpec, chunk_index: int, progress=None, devices=None)
     flags[out["simulated"] & ~out["finite"]] |= FLAG_BITS["non_finite"]
     out["flags"] = flags
     out["passed"] = (out["simulated"] & out["finite"] & (flags == 0)
-                     & judge(out["cryostat_rms"], out["cryostat_ptv"]))
+                     & meets(out["cryostat_rms"], out["cryostat_ptv"]))
     out["flag_reason"] = np.array([flag_reason(spec, plan.params, out, i) for i in range(m)], dtype=object)
     out["scenario"] = ids
     out["stratum"] = plan.stratum[ids].copy()
@@ -321,16 +321,6 @@ def _track_error(fns, design, dt, n_exp):
     ha = design["ha"] * (math.pi / 12)
     rms, ptv, mx = fns["track"](dec, ha, design["pointing_error"] * ARCSEC, design["start_delay"], dt, n_exp)
     return (np.asarray(rms) / ARCSEC, np.asarray(ptv) / ARCSEC, np.asarray(mx) / ARCSEC)
-
-
-def requirement_ratio(rms, ptv) -> np.ndarray:
-    """max(rms / 2 arcsec, PtV / 6 arcsec) (seed Table 2): <= 1 meets the requirement."""
-    return np.maximum(np.asarray(rms) / REQUIREMENT_RMS_ARCSEC, np.asarray(ptv) / REQUIREMENT_PTV_ARCSEC)
-
-
-def judge(rms, ptv) -> np.ndarray:
-    """Meets the requirement (seed Table 2): rms <= 2 and PtV <= 6 arcsec (NaN: not)."""
-    return (np.asarray(rms) <= REQUIREMENT_RMS_ARCSEC) & (np.asarray(ptv) <= REQUIREMENT_PTV_ARCSEC)
 
 
 def flag_reason(spec: CampaignSpec, params: dict, out: dict, i: int) -> str:

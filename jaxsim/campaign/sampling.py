@@ -24,6 +24,7 @@ Scenario s is always row s, whatever the chunk size: the design is computed whol
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -127,17 +128,17 @@ def stratum_of(spec: CampaignSpec, design: dict[str, np.ndarray], derived: dict[
     return out
 
 
+@dataclasses.dataclass(frozen=True)
 class Stratified:
     """A stratified design: rows stratum by stratum, with the strata's weights (shares of the observable
     pool) and what the pool was."""
 
-    def __init__(self, design, stratum, weights, pool_counts, n_pool, n_observable):
-        self.design = design  # {variable: (n,)}
-        self.stratum = stratum  # (n,) int32
-        self.weights = weights  # (n_strata,) shares of the observable pool (sum 1)
-        self.pool_counts = pool_counts  # (n_strata,) candidates of each stratum in the pool
-        self.n_pool = n_pool
-        self.n_observable = n_observable  # candidates inside the zenith and altitude limits
+    design: dict  # {variable: (n,)}
+    stratum: np.ndarray  # (n,) int32
+    weights: np.ndarray  # (n_strata,) shares of the observable pool (sum 1)
+    pool_counts: np.ndarray  # (n_strata,) observable candidates of each stratum in the pool
+    n_pool: int
+    n_observable: int  # candidates inside the zenith and altitude limits
 
     def scenario_weight(self) -> np.ndarray:
         """Per scenario: its stratum's weight / the stratum's count (sum 1 over the design)."""

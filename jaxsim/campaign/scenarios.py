@@ -299,9 +299,7 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
                 leaves[param] = np.tile(np.asarray(base["effects"][effect][param], np.float64), (lanes, 1))
             leaves[param][:, index] = rows[name]
     if _active(spec, ["support_stiffness"], 0.0):
-        k0, d0 = float(base["support"]["stiffness"]), float(base["support"]["damping"])
-        k = np.where(rows["support_stiffness"] > 0, rows["support_stiffness"], k0)
-        varying["support"] = {"stiffness": k, "damping": d0 * np.sqrt(k / k0)}
+        varying["support"] = support_leaves(base, support_stiffness(base, rows["support_stiffness"]))
     dec, ha = commanded_track(spec, rows)
     profile = {"dec": dec, "ha": ha}
     if _active(spec, ["slew_angle"], 0.0):
@@ -310,6 +308,18 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
     base_key = jax.random.PRNGKey(spec.seed)
     keys = np.asarray(jax.vmap(lambda i: jax.random.fold_in(base_key, i))(np.asarray(np.maximum(ids, 0), np.uint32)))
     return varying, profile, keys
+
+
+def support_stiffness(params, variable: np.ndarray) -> np.ndarray:
+    """k_S per lane, N m/rad: the support_stiffness variable, 0 meaning the configuration's."""
+    return np.where(variable > 0, variable, float(params["support"]["stiffness"]))
+
+
+def support_leaves(params, k: np.ndarray) -> dict:
+    """The [support] leaves for stiffness k (N m/rad): its damping at the configuration's damping ratio,
+    d_S sqrt(k / k_S) (seed eq. 38: d = 2 D sqrt(J k))."""
+    k0, d0 = float(params["support"]["stiffness"]), float(params["support"]["damping"])
+    return {"stiffness": k, "damping": d0 * np.sqrt(k / k0)}
 
 
 def _neutral(name: str, plan: Plan) -> float:

@@ -159,7 +159,6 @@ DEFAULT_STRATA: list[dict[str, Any]] = [
     {"name": "high_friction", "n": 1000, "where": {"friction_factor": {"min": 2.5}}},
     {"name": "rest", "n": 1400},
 ]
-DEFAULT_POOL = 262_144
 DEFAULT_MARGINS = {"margin_worst": 3, "margin_regular": 24}
 
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
@@ -325,7 +324,7 @@ class CampaignSpec:
     chunk_size: int = 0  # 0: auto (not part of the results, nor of the hash)
     space: tuple[Axis, ...] = ()
     strata: tuple[Stratum, ...] = ()  # sampling = "stratified": the regions, each with its count
-    pool: int = 262_144  # stratified: candidates drawn from the space to fill the strata and weigh them
+    pool: int = 262_144  # stratified: candidates drawn from the space to fill the strata and weigh them (2^18)
     margin_worst: int = 0  # per stratum (or of the campaign), the worst scenarios whose margins are searched
     margin_regular: int = 0  # ... and every (n / margin_regular)-th scenario besides
     margin_factor_max: float = 8.0  # the failing friction factor is searched up to this (above: inf)

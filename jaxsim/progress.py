@@ -1,0 +1,86 @@
+"""Progress bars for derot's long steps: tqdm on stderr, with an ETA that means something.
+
+    with progress_bar(total=5000, desc="sky-sweep", unit="scen") as bar:
+        bar.advance(79)              # clamped to the total: no overshoot warning, no negative ETA
+
+A JAX job's first update comes after the compilation, which takes as long as many later
+updates together; tqdm's rate since the start then promises an ETA several times too long
+(19 min for a 6-minute campaign). So the rate here is measured from the first update on: the
+ETA reads "?" (and the postfix says "compiling" until then) and is the remaining work at the
+rate since that update afterwards. `stages(names, desc)` is the same bar over named steps
+whose lengths are unknown (a fit's stages): the postfix names the step being run.
+
+Imports tqdm only (no JAX), so a command's parser can import this module.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+from tqdm import tqdm
+
+
+class ProgressBar(tqdm):
+    """tqdm whose rate (hence ETA) counts from the first `advance` on; `advance` clamps to the total."""
+
+    def __init__(self, *args, **kwargs):
+        self._first: tuple[float, float] | None = None  # (n, time) at the first advance
+        super().__init__(*args, **kwargs)
+
+    def advance(self, k: float = 1) -> None:
+        if self.total is not None:
+            k = min(k, self.total - self.n)
+        if k <= 0:
+            return
+        if self._first is None:
+            self._first = (self.n + k, time.time())
+            self.n += k  # no refresh of the rate yet: shown by the next refresh
+            if self.postfix and "compiling" in str(self.postfix):
+                self.set_postfix_str("", refresh=False)
+            self.refresh()
+            return
+        self.update(k)
+
+    @property
+    def format_dict(self):
+        d = super().format_dict
+        n, now = d["n"], time.time()
+        if self._first is not None and now > self._first[1] and n > self._first[0]:
+            d["rate"] = (n - self._first[0]) / (now - self._first[1])
+        else:  # no measured rate yet: tqdm's fallback (n - initial) / elapsed then gives 0, shown as "?"
+            d["rate"] = None
+            d["initial"] = n
+        return d
+
+
+@contextlib.contextmanager
+def progress_bar(total: float | None, desc: str, unit: str, disable: bool = False, compiling: bool = True, **kwargs):
+    """A ProgressBar on stderr (closed on exit); `compiling`: its postfix says so until the first advance."""
+    bar = ProgressBar(total=total, desc=desc, unit=unit, disable=disable, dynamic_ncols=True, **kwargs)
+    if compiling and not disable:
+        bar.set_postfix_str("compiling")
+    try:
+        yield bar
+    finally:
+        bar.close()
+
+
+@contextlib.contextmanager
+def stages(names, desc: str, disable: bool = False):
+    """A bar over named steps: `with stages([...], "diagnose") as step: step("base fit") ...`; each call
+    completes the previous step and names the next one in the postfix."""
+    names = list(names)
+    with progress_bar(total=len(names), desc=desc, unit="step", disable=disable, compiling=False,
+                      bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} steps [{elapsed}]{postfix}") as bar:
+        started = [False]
+
+        def step(name: str) -> None:
+            if started[0]:
+                bar.update(1)
+            started[0] = True
+            bar.set_postfix_str(name)
+
+        yield step
+        if started[0]:
+            bar.update(min(1, bar.total - bar.n))

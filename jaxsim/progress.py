@@ -24,8 +24,9 @@ from tqdm import tqdm
 class ProgressBar(tqdm):
     """tqdm whose rate (hence ETA) counts from the first `advance` on; `advance` clamps to the total."""
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args, compiling: bool = False, **kwargs):
         self._first: tuple[float, float] | None = None  # (n, time) at the first advance
+        self._compiling = compiling  # say "compiling" in the postfix until the first advance
         super().__init__(*args, **kwargs)
 
     def advance(self, k: float = 1) -> None:
@@ -35,9 +36,7 @@ class ProgressBar(tqdm):
             return
         if self._first is None:
             self._first = (self.n + k, time.time())
-            self.n += k  # no refresh of the rate yet: shown by the next refresh
-            if self.postfix and "compiling" in str(self.postfix):
-                self.set_postfix_str("", refresh=False)
+            self.n += k  # no rate yet: the next update shows one
             self.refresh()
             return
         self.update(k)
@@ -51,15 +50,16 @@ class ProgressBar(tqdm):
         else:  # no measured rate yet: tqdm's fallback (n - initial) / elapsed then gives 0, shown as "?"
             d["rate"] = None
             d["initial"] = n
+        if self._compiling and self._first is None:
+            d["postfix"] = f"{d['postfix']}, compiling" if d.get("postfix") else "compiling"
         return d
 
 
 @contextlib.contextmanager
 def progress_bar(total: float | None, desc: str, unit: str, disable: bool = False, compiling: bool = True, **kwargs):
     """A ProgressBar on stderr (closed on exit); `compiling`: its postfix says so until the first advance."""
-    bar = ProgressBar(total=total, desc=desc, unit=unit, disable=disable, dynamic_ncols=True, **kwargs)
-    if compiling and not disable:
-        bar.set_postfix_str("compiling")
+    bar = ProgressBar(total=total, desc=desc, unit=unit, disable=disable, dynamic_ncols=True, compiling=compiling,
+                      **kwargs)
     try:
         yield bar
     finally:

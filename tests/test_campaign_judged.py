@@ -294,6 +294,10 @@ def test_margin_bisection_finds_a_known_boundary(monkeypatch):
     assert k[ok] == pytest.approx(k_star, rel=0.08) and (k[ok] >= k_star).all()
     # failing ones (friction too high): the factor is f_star too, reached from above
     assert f[~ok] == pytest.approx(f_star, rel=0.04)
+    # the campaign's own pass/fail given (as derot campaign does): the same search without the first batch
+    known = margins_module.search_margins(plan, ids, passed=ok)
+    for name, v in found.items():
+        np.testing.assert_array_equal(known[name], v)
 
 
 def _toml(text):

@@ -235,3 +235,22 @@ def test_killed_subprocess_resumes_to_the_same_results(small, tmp_path):
     summary = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
     assert summary["chunks"]["resumed"] == len(done) and summary["chunks"]["computed"] == 6 - len(done)
     assert _open(out).identical(_open(base))
+
+
+def test_automatic_lanes_are_recorded_and_kept_on_resume(small, tmp_path):
+    """lanes = 0: resolved from n and the devices (and dividing a given chunk size), recorded in
+    campaign.json; a resume on another number of devices keeps the recorded value (the results' bits)."""
+    from jaxsim.campaign import InProcess
+    from jaxsim.campaign.layout import MANIFEST
+
+    _, spec, _, _ = small
+    auto = dataclasses.replace(spec, lanes=0, chunk_size=16)
+    device = jax.local_devices()[0]
+    first = run_campaign(auto, tmp_path / "auto", executor=InProcess(devices=[device]), quiet=True)
+    recorded = json.loads((tmp_path / "auto" / MANIFEST).read_text())["spec"]["lanes"]
+    assert recorded == first.summary["chunks"]["lanes"] == 16  # one device: 32 for 24 scenarios, 16 divides the chunk
+    (tmp_path / "auto" / "chunks" / "chunk_00001.nc").unlink()
+    # four devices would choose 8 lanes; the resume keeps 16 and computes the lost chunk again, bit for bit
+    again = run_campaign(auto, tmp_path / "auto", executor=InProcess(devices=[device] * 4), resume=True, quiet=True)
+    assert again.computed_chunks == 1 and again.summary["chunks"]["lanes"] == 16
+    assert again.dataset["cryostat_rms"].equals(first.dataset["cryostat_rms"])

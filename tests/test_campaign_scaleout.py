@@ -16,7 +16,7 @@ import xarray as xr
 from conftest import run_campaign_from_text
 
 from jaxsim.campaign import load_spec, run_campaign
-from jaxsim.campaign.distributed import resolve_chunk_size
+from jaxsim.campaign.distributed import resolve_layout
 from jaxsim.campaign.layout import RESULTS, SUMMARY, chunk_path
 from jaxsim.campaign.plots import BUDGET, CDF, HEATMAP, INDEX, TRACES, ZENITH, spec_of, worst_traces
 from jaxsim.runtime import worker_xla_flags
@@ -120,9 +120,9 @@ def test_worker_flags_and_chunk_size():
     assert worker_xla_flags(flags) == ("--xla_cpu_prefer_vector_width=512 --xla_cpu_multi_thread_eigen=false "
                                        "intra_op_parallelism_threads=1")
     spec = dataclasses.replace(load_spec(), n=10_000, chunk_size=0)
-    sized = resolve_chunk_size(spec, 4)
-    assert sized.chunk_size % spec.lanes == 0 and -(-spec.n // sized.chunk_size) >= 8
-    assert resolve_chunk_size(dataclasses.replace(spec, chunk_size=512), 4).chunk_size == 512
+    sized = resolve_layout(spec, 4)
+    assert sized.lanes == 256 and sized.chunk_size % sized.lanes == 0 and -(-spec.n // sized.chunk_size) >= 8
+    assert resolve_layout(dataclasses.replace(spec, chunk_size=512), 4).chunk_size == 512
 
 
 def test_pictures_of_a_campaign_that_varies_only_declination(tiny, tmp_path):

@@ -51,7 +51,7 @@ def test_shipped_campaigns_parse_and_plan(name):
     ("seed = -1", "seed must be >= 0"),
     ("exposure = -1.0", "exposure must be > 0"),
     ("pre_roll = -1.0", "pre_roll must be >= 0"),
-    ("lanes = 0", "lanes must be >= 1"),
+    ("lanes = -1", "lanes must be >= 1, or 0"),
     ("lanes = 8\nchunk_size = 12", "chunk_size must be 0 (auto) or a positive multiple of lanes"),
     ('sampling = "latin"', "sampling must be one of sobol, grid"),
     ('on_zenith = "maybe"', "on_zenith must be one of skip, simulate"),
@@ -189,6 +189,26 @@ def test_auto_chunk_size():
         assert auto_chunk_size(lanes, n, devices=dev) % lanes == 0
 
 
+@pytest.mark.parametrize("n,devices", [(1, 2), (8, 2), (64, 2), (200, 2), (1000, 2), (2000, 2), (5000, 2),
+                                       (10_000, 2), (5000, 1), (100_000, 4)])
+def test_auto_lanes_fit_small_campaigns_and_keep_chunks_small(n, devices):
+    """Automatic lanes: a power of two; a small campaign pads at most one block per device to the next power
+    of two (not a 512-lane block); the automatic chunks are n / 8 or smaller once n gives each device 8
+    blocks of 128; never wider than 512 on a CPU."""
+    from jaxsim.campaign.runner import resolve_layout
+
+    spec = resolve_layout(dataclasses.replace(load_spec(), n=n, lanes=0, chunk_size=0), [object()] * devices)
+    lanes, size = spec.lanes, spec.chunk_size
+    assert lanes & (lanes - 1) == 0 and 1 <= lanes <= 512 and size % lanes == 0
+    assert lanes * devices < 2 * max(n, 128 * devices)  # padding: less than one doubling of what n needs
+    if n >= 8 * 128 * devices:
+        assert size <= -(-n // 8) * 1.05 and -(-n // size) >= 8
+    if n >= 8 * 512 * devices:
+        assert lanes == 512
+    given = resolve_layout(dataclasses.replace(load_spec(), n=n, lanes=0, chunk_size=96), [object()] * devices)
+    assert given.chunk_size == 96 and 96 % given.lanes == 0
+
+
 @pytest.mark.parametrize("n_pre,n_exp", [(10_000, 120_000), (1_000, 5_000), (0, 7_000), (1_234, 5_678), (300, 200)])
 def test_segments_cover_pre_roll_then_exposure(n_pre, n_exp):
     segs = segments(n_pre, n_exp)
@@ -235,3 +255,12 @@ def test_cli_reports_spec_errors_as_user_errors(capsys, tmp_path):
     assert "space.dec: min (1.0) must be < max (0.0)" in capsys.readouterr().err
     assert main(["campaign", "--resume", str(tmp_path / "nothing"), "--devices", "1"]) == 2
     assert "no campaign to resume" in capsys.readouterr().err
+
+
+def test_a_smaller_n_scales_the_margin_search_down():
+    default = load_spec()
+    quick = with_overrides(default, n=64)
+    assert (quick.margin_worst, quick.margin_regular) == (1, 1)
+    assert with_overrides(default, n=default.n).margin_regular == default.margin_regular
+    big = with_overrides(default, n=2 * default.n)
+    assert (big.margin_worst, big.margin_regular) == (default.margin_worst, 2 * default.margin_regular)

@@ -17,10 +17,22 @@
 docs/campaigns.md describes the file, the physics choices and the outputs.
 """
 
-from .distributed import Dask
-from .driver import CampaignResult, run_campaign
-from .runner import InProcess, resolve_chunk_size, run_chunk
-from .spec import VARIABLES, CampaignError, CampaignSpec, load_spec, with_overrides
+import importlib
 
-__all__ = ["VARIABLES", "CampaignError", "CampaignResult", "CampaignSpec", "Dask", "InProcess", "load_spec",
-           "resolve_chunk_size", "run_campaign", "run_chunk", "with_overrides"]
+# Attribute -> submodule, imported on first use (PEP 562): importing jaxsim.campaign, or one of its light
+# submodules (spec, layout) for a command's --help, starts no JAX.
+_WHERE = {"Dask": "distributed", "CampaignResult": "driver", "run_campaign": "driver", "InProcess": "runner",
+          "resolve_layout": "runner", "run_chunk": "runner", "VARIABLES": "spec", "CampaignError": "spec",
+          "CampaignSpec": "spec", "load_spec": "spec", "with_overrides": "spec"}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))

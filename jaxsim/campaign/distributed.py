@@ -35,12 +35,13 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import math
 import os
 import time
 import uuid
 
 from ..runtime import worker_xla_flags
-from .layout import auto_chunk_size
+from .layout import auto_chunk_size, auto_lanes
 from .results import version_info
 from .runner import run_chunk
 from .spec import CampaignError, CampaignSpec
@@ -114,9 +115,13 @@ def n_workers(client) -> int:
     return len(client.scheduler_info().get("workers", {}))
 
 
-def resolve_chunk_size(spec: CampaignSpec, workers: int) -> CampaignSpec:
-    """The automatic chunk size for single-device workers, small enough that every worker gets
-    CHUNKS_PER_WORKER chunks if n allows (results do not depend on it)."""
+def resolve_layout(spec: CampaignSpec, workers: int) -> CampaignSpec:
+    """Automatic lanes and chunk size for single-device workers (layout.auto_lanes over `workers`
+    devices); chunks small enough that every worker gets CHUNKS_PER_WORKER of them if n allows
+    (the results do not depend on the chunk size)."""
+    if spec.lanes == 0:
+        lanes = auto_lanes(spec.n, workers)
+        spec = dataclasses.replace(spec, lanes=math.gcd(lanes, spec.chunk_size) if spec.chunk_size else lanes)
     if spec.chunk_size > 0:
         return spec
     size = auto_chunk_size(spec.lanes, spec.n, devices=1)
@@ -204,8 +209,8 @@ class Dask:
             finally:
                 self.client = None
 
-    def resolve_chunk_size(self, spec: CampaignSpec) -> CampaignSpec:
-        return resolve_chunk_size(spec, self.n_workers)
+    def resolve_layout(self, spec: CampaignSpec) -> CampaignSpec:
+        return resolve_layout(spec, self.n_workers)
 
     def where(self) -> str:
         return f" on {self.n_workers} Dask worker(s)"

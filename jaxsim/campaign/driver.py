@@ -8,8 +8,9 @@
 executor has
 
 - `session(log)`: a context manager around the run (a Dask cluster's start and stop);
-- `resolve_chunk_size(spec)`: the spec with its automatic chunk size made concrete (it depends on
-  what runs the chunks: devices here, workers there; the results do not);
+- `resolve_layout(spec)`: the spec with its automatic lanes and chunk size made concrete (they
+  depend on what runs the chunks: devices here, workers there; the lanes are part of the
+  results' bits and recorded in campaign.json, the chunk size is not);
 - `where()`: how it runs them, for the log line (" on 2 Dask worker(s)");
 - `run(plan, todo, progress, status)`: yields (chunk index, arrays of runner.run_chunk, wall
   seconds) for the chunks of `todo`, as they finish, in any order; `progress(k)` advances the
@@ -27,11 +28,12 @@ import contextlib
 import dataclasses
 import time
 
+from ..progress import progress_bar
 from . import margins, results
 from .distributed import Dask
 from .layout import chunk_ids, n_chunks
 from .runner import InProcess
-from .scenarios import make_plan
+from .scenarios import make_plan, with_spec
 from .spec import CampaignSpec
 
 BAR_FORMAT = "{l_bar}{bar}| {n:.0f}/{total} scenarios [{elapsed}<{remaining}, {rate_fmt}]{postfix}"
@@ -52,8 +54,6 @@ def run_campaign(spec: CampaignSpec, out, executor=None, resume: bool = False, q
 
     `executor` runs the chunks (default InProcess()); `workers=K` or `scheduler=ADDRESS` is short
     for `executor=Dask(workers=K)` / `Dask(scheduler=ADDRESS)`."""
-    from tqdm import tqdm
-
     if workers is not None or scheduler is not None:
         if executor is not None:
             raise ValueError("give an executor or workers / scheduler, not both")
@@ -61,29 +61,26 @@ def run_campaign(spec: CampaignSpec, out, executor=None, resume: bool = False, q
     executor = executor or InProcess()
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
-    plan = make_plan(spec)
+    plan = make_plan(spec)  # every check of the spec and its configuration, before a cluster starts
     with executor.session(log):
-        spec, done = results.prepare_output(out, plan, executor.resolve_chunk_size(spec), resume, log)
+        if resume and spec.lanes == 0:  # automatic lanes: the ones the campaign ran with (its results' bits)
+            spec = dataclasses.replace(spec, lanes=results.recorded_lanes(out))
+        spec = executor.resolve_layout(spec)
+        plan = with_spec(plan, spec)
+        spec, done = results.prepare_output(out, plan, spec, resume, log)
         plan = dataclasses.replace(plan, spec=spec)
         todo = [i for i in range(n_chunks(spec)) if i not in done]
         remaining = int(sum(len(chunk_ids(spec, i)) for i in todo))
         log(f"campaign {spec.name}: {spec.n} scenarios on {plan.config.name}, {n_chunks(spec)} chunks of "
             f"{spec.chunk_size} ({spec.lanes} lanes per compiled call){executor.where()}; "
             f"{len(done)} chunk(s) already done")
-        bar = tqdm(total=remaining, unit="scen", desc=spec.name, disable=quiet or not remaining, smoothing=0.1,
-                   bar_format=BAR_FORMAT)
-        try:
+        with progress_bar(remaining, spec.name, "scen", disable=quiet or not remaining,
+                          bar_format=BAR_FORMAT) as bar:
             # closing: an executor's clean-up (cancelling outstanding tasks) runs before its session ends
-            def advance(k):  # fractional steps (segments of chunks): their float sum may overshoot the total by a hair
-                k = min(k, bar.total - bar.n)
-                if k > 0:
-                    bar.update(k)
-
-            with contextlib.closing(executor.run(plan, todo, progress=advance, status=bar.set_postfix_str)) as chunks:
+            with contextlib.closing(executor.run(plan, todo, progress=bar.advance,
+                                                 status=bar.set_postfix_str)) as chunks:
                 for index, arrays, wall_s in chunks:
                     results.write_chunk(out, plan, index, arrays, wall_s=wall_s)
-        finally:
-            bar.close()
     extra = None
     if spec.margin_worst or spec.margin_regular:
         def extra(ds):

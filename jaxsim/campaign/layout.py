@@ -6,8 +6,9 @@
     DIR/margins.nc             MARGINS: the margin search's results (merged into results.nc)
     DIR/summary.json           SUMMARY
 
-Chunk c holds scenarios c*chunk_size ... (chunk_ids); the automatic chunk size comes from the
-available memory (auto_chunk_size). This module imports nothing of the campaign package (a spec
+Chunk c holds scenarios c*chunk_size ... (chunk_ids); the automatic lanes (`lanes = 0`) come from n
+and the devices (auto_lanes), the automatic chunk size from n, the devices and the available
+memory (auto_chunk_size). This module imports nothing of the campaign package (a spec
 here is anything with `n` and `chunk_size`), so every other module of it can import this one.
 """
 
@@ -29,6 +30,9 @@ FORMAT = "derot-campaign"
 FORMAT_VERSION = 1
 ENGINE = "netcdf4"
 
+LANES_MAX = 512  # auto lanes on CPU: the widest block (the per-call overhead per tick is amortised: docs/campaigns.md)
+LANES_FULL = 128  # ... and at least this wide once n fills such a block per device (12 % slower per step than 512)
+LANES_MAX_GPU = 4096  # on a GPU a tick costs kernel launches whatever the width: wide blocks
 MIN_CHUNKS = 8  # auto chunk size: at least this many chunks (checkpoint granularity) ...
 MAX_CHUNK = 4096  # ... and at most this many scenarios per chunk
 BYTES_PER_SCENARIO = 64 * 1024  # per scenario of a chunk: ~30x the ~2 kB of XLA buffers a lane needs (measured,
@@ -102,7 +106,7 @@ def n_chunks(spec) -> int:
 def chunk_ids(spec, chunk_index: int) -> np.ndarray:
     """The scenario numbers of chunk `chunk_index` (the spec's chunk_size resolved)."""
     if spec.chunk_size <= 0:
-        raise ValueError("chunk_size must be resolved first (resolve_chunk_size)")
+        raise ValueError("chunk_size must be resolved first (resolve_layout)")
     if not 0 <= chunk_index < n_chunks(spec):
         raise IndexError(f"chunk {chunk_index} out of range (the campaign has {n_chunks(spec)} chunks)")
     return np.arange(chunk_index * spec.chunk_size, min(spec.n, (chunk_index + 1) * spec.chunk_size))
@@ -120,6 +124,29 @@ def available_memory() -> int | None:
         return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
         return None
+
+
+def _pow2_floor(x: float) -> int:
+    return 1 << max(0, int(x).bit_length() - 1) if x >= 1 else 1
+
+
+def _pow2_ceil(x: int) -> int:
+    return 1 << max(0, int(x) - 1).bit_length()
+
+
+def auto_lanes(n: int, devices: int = 1, gpu: bool = False) -> int:
+    """Scenarios per compiled call when the spec says `lanes = 0`: a power of two.
+
+    CPU: wide enough to amortise the per-call overhead (LANES_FULL .. LANES_MAX), narrow enough that
+    n makes MIN_CHUNKS chunks of one block per device (an interruption loses ~n / 8); a campaign too
+    small to fill a LANES_FULL block per device gets blocks just wide enough for its scenarios
+    (64 scenarios on 2 devices: 32 lanes, not a 512-lane block of padding). GPU: up to LANES_MAX_GPU.
+    The lanes are part of the results' bits, so the resolved value is what campaign.json records."""
+    devices = max(1, int(devices))
+    small = _pow2_ceil(-(-n // devices))  # one block per device holds the campaign
+    if gpu:
+        return min(LANES_MAX_GPU, small)
+    return min(LANES_MAX, max(_pow2_floor(n / (devices * MIN_CHUNKS)), min(LANES_FULL, small)))
 
 
 def auto_chunk_size(lanes: int, n: int, devices: int = 1, available: int | None = None) -> int:

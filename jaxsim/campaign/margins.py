@@ -70,8 +70,11 @@ def _with(plan, ids, friction_gain, stiffness):
     return varying, pp_var, keys
 
 
-def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray]:
-    """{failing_friction_factor, required_support_stiffness}: (len(ids),) arrays (see the module)."""
+def search_margins(plan, ids: np.ndarray, progress=None, passed=None) -> dict[str, np.ndarray]:
+    """{failing_friction_factor, required_support_stiffness}: (len(ids),) arrays (see the module).
+
+    `passed`: whether each scenario passes at its own values, when known (the campaign's result: one
+    batch, and its compilation, fewer); else simulated first."""
     from .runner import simulate_inputs
     from .scenarios import support_stiffness
 
@@ -86,9 +89,11 @@ def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray
     own_k = support_stiffness(plan.params, plan.design["support_stiffness"][ids])  # make_plan: [support] exists
     # log brackets [lo, hi] per lane: the scenario's own value is one end (its campaign result says which),
     # the far end is tried first.
-    passed = np.asarray(_passes_at(plan, ids, np.ones(n), own_k, simulate_inputs), bool)
-    if progress:
-        progress(1)
+    if passed is None:
+        passed = np.asarray(_passes_at(plan, ids, np.ones(n), own_k, simulate_inputs), bool)
+        if progress:
+            progress(1)
+    passed = np.asarray(passed, bool)
     span_f = math.log(spec.margin_factor_max)
     lf = np.clip(np.log(own_f), -span_f, span_f)  # the bracket's own end inside the searched range
     f_lo, f_hi = np.where(passed, lf, -span_f), np.where(passed, span_f, lf)
@@ -123,9 +128,10 @@ def search_margins(plan, ids: np.ndarray, progress=None) -> dict[str, np.ndarray
     return out
 
 
-def steps() -> int:
-    """Batches search_margins simulates (its progress count)."""
-    return BISECTION_STEPS + 2
+def steps(passed_known: bool = True) -> int:
+    """Batches search_margins simulates (its progress count): the far ends, the halvings, and the own
+    values first unless they are known."""
+    return BISECTION_STEPS + 1 + (not passed_known)
 
 
 def _run(plan, ids, gain, stiffness, simulate_inputs) -> np.ndarray:
@@ -183,8 +189,8 @@ def margins_dataset(plan, ds, log=None, quiet=False):
     """The margins of the campaign's chosen scenarios searched, as a Dataset over all its scenarios (NaN where
     not searched)."""
     import xarray as xr
-    from tqdm import tqdm
 
+    from ..progress import progress_bar
     from .layout import MARGIN_METRICS
 
     ids = margin_scenarios(plan, ds)
@@ -193,11 +199,8 @@ def margins_dataset(plan, ds, log=None, quiet=False):
     if len(ids):
         (log or (lambda m: None))(f"margins: bisection on {len(ids)} scenarios ({steps()} batches of "
                                   f"{2 * len(ids)} lanes)")
-        bar = tqdm(total=steps(), unit="batch", desc="margins", disable=quiet)
-        try:
-            found = search_margins(plan, ids, progress=bar.update)
-        finally:
-            bar.close()
+        with progress_bar(steps(), "margins", "batch", disable=quiet) as bar:
+            found = search_margins(plan, ids, progress=bar.advance, passed=ds["passed"].values[ids])
         for k, v in found.items():
             full[k][ids] = v
     return xr.Dataset({k: ("scenario", v, {"units": MARGIN_METRICS[k][0], "meaning": MARGIN_METRICS[k][1]})

@@ -860,6 +860,8 @@ def write_pictures(ds, summary: dict, out_dir, traces: int = DEFAULT_TRACES, spe
     k = min(max(int(traces), 0), MAX_TRACES)
     if k:
         spec = spec or spec_of(ds, out_dir)
+        log(f"pictures: re-simulating the {k} worst scenarios with the trace recorded "
+            f"({spec.pre_roll + spec.exposure:g} s each; a compilation of its own, ~10-30 s)")
         found = worst_traces(ds, spec, k)
         pictures[TRACES] = traces_picture(found, out_dir / TRACES, title, spec.pre_roll)
         for tr in found:

@@ -83,6 +83,14 @@ def read_manifest(out) -> dict:
     return data
 
 
+def recorded_lanes(out) -> int:
+    """The lanes the campaign in `out` ran with (its campaign.json; refused as read_manifest refuses)."""
+    lanes = read_manifest(out).get("spec", {}).get("lanes")
+    if not isinstance(lanes, int) or lanes < 1:
+        raise CampaignError(f"{Path(out) / MANIFEST}: no lanes recorded; resume it with its own campaign file")
+    return lanes
+
+
 def _differences(a: dict, b: dict, prefix="") -> list[str]:
     out = []
     for k in sorted(set(a) | set(b)):
@@ -417,7 +425,6 @@ def format_summary(summary: dict) -> str:
     def q(d):
         return "  ".join(f"{k} {v:.3g}" if v is not None else f"{k} -" for k, v in d.items())
 
-    rate = summary["scenario_steps_per_s"]
     lines = [
         f"{summary['campaign']}: {summary['n_scenarios']} scenarios on {summary['config']} (seed {summary['seed']}), "
         f"{summary['n_simulated']} simulated, {summary['n_flagged']} flagged "
@@ -435,9 +442,24 @@ def format_summary(summary: dict) -> str:
         f"encoder rms (the loop's own sensor, diagnostic) [arcsec]: {q(summary['encoder_rms_arcsec'])}",
         *format_strata(summary),
         *format_margins(summary.get("margins")),
-        f"wall {summary['wall_s']:.1f} s; {rate:.3g} scenario-steps/s" if rate else f"wall {summary['wall_s']:.1f} s",
+        _format_time(summary),
     ]
     return "\n".join(lines)
+
+
+def _format_time(summary: dict) -> str:
+    """This run's wall time, and the chunks' simulation time and rate, said to be the chunks' own (a resumed
+    campaign's chunks were simulated by an earlier run)."""
+    rate, chunks = summary["scenario_steps_per_s"], summary["chunks"]
+    line = f"wall {summary['wall_s']:.1f} s"
+    if not chunks["computed"]:
+        line += f" (nothing simulated now: all {chunks['resumed']} chunk(s) were finished)"
+    elif chunks["resumed"]:
+        line += f" ({chunks['computed']} chunk(s) simulated now, {chunks['resumed']} resumed)"
+    if rate:
+        line += (f"; the chunks' simulation {summary['compute_s']:.1f} s, {rate:.3g} scenario-steps/s "
+                 f"({chunks['lanes']} lanes per compiled call)")
+    return line
 
 
 def format_strata(summary: dict) -> list[str]:

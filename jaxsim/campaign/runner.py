@@ -1,7 +1,7 @@
 """A campaign's chunks of scenarios, each a pure function of (spec, chunk index).
 
-    from jaxsim.campaign import load_spec, run_chunk, resolve_chunk_size
-    arrays = run_chunk(resolve_chunk_size(load_spec()), 0)   # the first chunk's metrics
+    from jaxsim.campaign import load_spec, run_chunk, resolve_layout
+    arrays = run_chunk(resolve_layout(load_spec()), 0)   # the first chunk's metrics
 
 The driver (jaxsim.campaign.driver.run_campaign) runs them through an executor; `InProcess`,
 here, runs them in this process, one after another.
@@ -36,7 +36,7 @@ import numpy as np
 from .. import ARCSEC
 from ..metrics import meets, requirement_ratio
 from ..params import merge
-from .layout import BODIES, BUDGET_TERMS, METRICS, auto_chunk_size, chunk_ids, n_chunks
+from .layout import BODIES, BUDGET_TERMS, METRICS, auto_chunk_size, auto_lanes, chunk_ids, n_chunks
 from .scenarios import FLAG_BITS, PROFILE, make_plan, profile_constants, scenario_inputs
 from .spec import CampaignSpec
 from .tracks import slew_durations
@@ -48,16 +48,25 @@ SEGMENT_SHORTEST = 500
 
 # ----------------------------------------------------------------------------- chunk size, segments
 
-def resolve_chunk_size(spec: CampaignSpec, devices=None) -> CampaignSpec:
-    """The spec with a concrete chunk_size (auto when 0: from the memory and the devices, by default
-    the local JAX devices)."""
-    if spec.chunk_size > 0:
+def resolve_layout(spec: CampaignSpec, devices=None) -> CampaignSpec:
+    """The spec with concrete lanes and chunk_size, where they are 0 (automatic: layout.auto_lanes and
+    auto_chunk_size, from n and `devices`, by default the local JAX devices)."""
+    if spec.lanes > 0 and spec.chunk_size > 0:
         return spec
     if devices is None:
         import jax
 
         devices = jax.local_devices()
-    return dataclasses.replace(spec, chunk_size=auto_chunk_size(spec.lanes, spec.n, len(devices)))
+    devices = list(devices)
+    if spec.lanes == 0:
+        gpu = any(getattr(d, "platform", "cpu") != "cpu" for d in devices)
+        lanes = auto_lanes(spec.n, len(devices), gpu)
+        if spec.chunk_size:  # a given chunk size: lanes that divide it
+            lanes = math.gcd(lanes, spec.chunk_size)
+        spec = dataclasses.replace(spec, lanes=lanes)
+    if spec.chunk_size == 0:
+        spec = dataclasses.replace(spec, chunk_size=auto_chunk_size(spec.lanes, spec.n, len(devices)))
+    return spec
 
 
 def segments(n_pre: int, n_exp: int) -> list[tuple[int, int, bool]]:
@@ -354,8 +363,8 @@ class InProcess:
     def session(self, log):
         yield self
 
-    def resolve_chunk_size(self, spec: CampaignSpec) -> CampaignSpec:
-        return resolve_chunk_size(spec, self.devices)
+    def resolve_layout(self, spec: CampaignSpec) -> CampaignSpec:
+        return resolve_layout(spec, self.devices)
 
     def where(self) -> str:
         return ""

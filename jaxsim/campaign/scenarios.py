@@ -71,6 +71,12 @@ class Plan:
         return self.spec.n
 
 
+def with_spec(plan: Plan, spec: CampaignSpec) -> Plan:
+    """`plan` for `spec`, which differs from plan.spec only in what the design does not depend on (the
+    resolved lanes and chunk size): the same design, the hash of `spec`."""
+    return dataclasses.replace(plan, spec=spec, hash=spec_hash(spec, config_fingerprint(plan.config)))
+
+
 def config_fingerprint(config) -> str:
     return json.dumps({"name": config.name, "axis": config.axis,
                        "sections": {s: {k: e.value for k, e in entries.items()} for s, entries in config.sections.items()}},

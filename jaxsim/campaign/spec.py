@@ -15,8 +15,8 @@ A campaign file (every key optional; an empty file is the default sky sweep)::
     compensation = "none"        # none | lugre
     noise = true                 # sensor noise
     refraction = false           # the preset track follows the apparent (refracted) altitude
-    lanes = 512                  # scenarios per compiled call (part of the results' bits)
-    chunk_size = 0               # scenarios per chunk file; 0: from the available memory
+    lanes = 0                    # scenarios per compiled call (part of the results' bits); 0: from n and the devices
+    chunk_size = 0               # scenarios per chunk file; 0: from n, the devices and the available memory
 
     [space]                      # absent: the default sky sweep; present: only these vary
     dec = { min = -80.0, max = 20.0 }       # sampled (sobol), or drawn per grid point (grid)
@@ -49,8 +49,6 @@ import re
 import tomllib
 from pathlib import Path
 from typing import Any
-
-from ..model import COMPENSATIONS
 
 
 class CampaignError(ValueError):
@@ -320,7 +318,7 @@ class CampaignSpec:
     compensation: str = "none"
     noise: bool = True
     refraction: bool = False
-    lanes: int = 512  # wide enough to amortise each tick's per-call overhead over the block (docs/campaigns.md)
+    lanes: int = 0  # 0: automatic (layout.auto_lanes: from n and the devices), resolved before the run and recorded
     chunk_size: int = 0  # 0: auto (not part of the results, nor of the hash)
     space: tuple[Axis, ...] = ()
     strata: tuple[Stratum, ...] = ()  # sampling = "stratified": the regions, each with its count
@@ -502,6 +500,8 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
             kw[key] = data[key]
     kw["sampling"] = _choice(origin, "sampling", data.get("sampling", d.sampling), SAMPLINGS)
     kw["on_zenith"] = _choice(origin, "on_zenith", data.get("on_zenith", d.on_zenith), ON_ZENITH)
+    from ..model import COMPENSATIONS  # here: the module imports no JAX (a command's --help reads its defaults)
+
     kw["compensation"] = _choice(origin, "compensation", data.get("compensation", d.compensation), COMPENSATIONS)
     for key in ("n", "seed", "draws", "lanes", "chunk_size", "pool", "margin_worst", "margin_regular"):
         if key in data:
@@ -613,9 +613,9 @@ def check_spec(spec: CampaignSpec, origin: str = "campaign", n_given: bool = Tru
     """Value checks (also after command-line overrides); resolves n and draws for grids."""
     if spec.seed < 0:
         raise CampaignError(f"{_where(origin, 'seed')} must be >= 0, got {spec.seed}")
-    if spec.lanes < 1:
-        raise CampaignError(f"{_where(origin, 'lanes')} must be >= 1, got {spec.lanes}")
-    if spec.chunk_size < 0 or (spec.chunk_size and spec.chunk_size % spec.lanes):
+    if spec.lanes < 0:
+        raise CampaignError(f"{_where(origin, 'lanes')} must be >= 1, or 0 (automatic), got {spec.lanes}")
+    if spec.chunk_size < 0 or (spec.chunk_size and spec.lanes and spec.chunk_size % spec.lanes):
         raise CampaignError(f"{_where(origin, 'chunk_size')} must be 0 (auto) or a positive multiple of lanes "
                             f"({spec.lanes}), got {spec.chunk_size}")
     if not spec.exposure > 0:
@@ -708,7 +708,9 @@ def from_dict(d: dict, origin: str = "campaign.json") -> CampaignSpec:
 
 def with_overrides(spec: CampaignSpec, config: str | None = None, n: int | None = None, seed: int | None = None,
                    chunk_size: int | None = None) -> CampaignSpec:
-    """Command-line overrides, checked like the file's values."""
+    """Command-line overrides, checked like the file's values. A new `n` scales the margin search with it:
+    margin_regular in proportion, margin_worst (per stratum) down in proportion, at least 1 of each that
+    the file asks for."""
     kw: dict[str, Any] = {}
     if config is not None:
         kw["config"] = resolve_config(config, Path.cwd())
@@ -718,5 +720,11 @@ def with_overrides(spec: CampaignSpec, config: str | None = None, n: int | None 
         kw["chunk_size"] = chunk_size
     if n is not None:
         kw["n"] = n
+        if n != spec.n and spec.n > 0:  # the margin search in proportion (a quick look stays quick)
+            f = n / spec.n
+            if spec.margin_regular:
+                kw["margin_regular"] = max(1, round(spec.margin_regular * f))
+            if spec.margin_worst and f < 1:
+                kw["margin_worst"] = max(1, round(spec.margin_worst * f))
     spec = dataclasses.replace(spec, **kw)
     return check_spec(spec, "command line", n_given=n is not None, draws_given=False)

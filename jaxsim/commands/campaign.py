@@ -23,7 +23,9 @@ atomically), then DIR/results.nc (xarray/NetCDF: scenario variables as coordinat
 metric a variable) and DIR/summary.json. An interrupted campaign (Ctrl-C, kill, power
 loss) continues from its finished chunks with --resume; the results are the same as
 those of an uninterrupted run. The same seed gives identical results, whatever the chunk
-size and the number of devices.
+size and the number of devices, for the same lanes (scenarios per compiled call: automatic
+from n and the devices unless the file sets them; campaign.json records the value, and
+--resume keeps it). A smaller --n also scales the margin search down with it.
 
 On CPU the chunk's blocks run on --devices host devices (XLA_FLAGS
 --xla_force_host_platform_device_count), with derot bench's CPU code-generation flags
@@ -72,7 +74,8 @@ def add_arguments(p):
     p.add_argument("--config", metavar="NAME",
                    help="configuration name (derot config list) or TOML path, instead of the file's (default micado)")
     p.add_argument("--n", type=positive_int, metavar="N",
-                   help="number of scenarios, instead of the file's (grid sampling: a multiple of the grid size)")
+                   help="number of scenarios, instead of the file's (grid sampling: a multiple of the grid size; stratified: the "
+                        "strata and the margin search scaled with it)")
     p.add_argument("--seed", type=nonnegative_int, metavar="S",
                    help="seed of the Sobol design and of the sensor noise, instead of the file's (default 0)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: out/<campaign name>)")
@@ -80,8 +83,8 @@ def add_arguments(p):
                    help="continue the interrupted campaign in DIR (or in --out) from its finished chunks; "
                         "refused if the campaign file or options give another spec")
     p.add_argument("--chunk-size", type=nonnegative_int, metavar="N",
-                   help="scenarios per chunk file, a multiple of the file's lanes (default 0: from the available "
-                        "memory and devices); results do not depend on it")
+                   help="scenarios per chunk file, a multiple of the lanes (default 0: about n / 8, from the devices and "
+                        "the available memory); results do not depend on it")
     p.add_argument("--devices", type=positive_int, default=os.cpu_count() or 1, metavar="K",
                    help="CPU host devices to run blocks on concurrently (default: the number of CPU cores; "
                         "1: no extra host devices, code-generation flags only); on a GPU the GPUs are used")
@@ -142,9 +145,10 @@ def execute(args):
     except CampaignError as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:
+        from jaxsim.cli import Interrupted
+
         if out is not None:
-            print(f"derot campaign: interrupted; finished chunks are kept: derot campaign --resume {out}",
-                  file=sys.stderr)
+            raise Interrupted(f"finished chunks are kept: derot campaign --resume {out}") from None
         raise
 
 
@@ -199,7 +203,8 @@ def script_main(campaign_file, argv=None, tables=(), prog=None, description=None
     except (UserError, ConfigError) as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        print(f"{parser.prog}: interrupted{f'; {exc}' if str(exc) else ''}", file=sys.stderr)
         return 130
     if not args.quiet:
         print(format_summary(result.summary))

@@ -47,16 +47,23 @@ print(json.dumps({"jax": "jax" in sys.modules, "backend": backend(), "xla_flags"
 
 
 def test_every_command_parser_starts_no_backend():
-    # Every command's options added (some import JAX modules for their defaults): still no device work.
+    # Every command's options and help, sub-subcommands included: no JAX, no heavy library imported, so that
+    # `derot X --help` answers at once (a JAX import alone takes ~1 s).
     state = _python(_STATE + """
+import argparse
 import jaxsim.cli
-parser = jaxsim.cli.build_parser(complete=True)
-sub = next(a for a in parser._actions if a.dest == "command")
-for p in sub.choices.values():
+def walk(p):
     p.format_help()
-print(json.dumps({"backend": backend(), "x64": x64(), "xla_flags": os.environ.get("XLA_FLAGS")}))
+    for a in p._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for q in a.choices.values():
+                walk(q)
+walk(jaxsim.cli.build_parser(complete=True))
+heavy = sorted(m for m in ("jax", "torch", "stable_baselines3", "xarray", "scipy", "matplotlib", "dask")
+               if m in sys.modules)
+print(json.dumps({"backend": backend(), "x64": x64(), "xla_flags": os.environ.get("XLA_FLAGS"), "heavy": heavy}))
 """)
-    assert state == {"backend": False, "x64": False, "xla_flags": None}
+    assert state == {"backend": False, "x64": False, "xla_flags": None, "heavy": []}
 
 
 def test_importing_every_module_starts_no_backend_and_leaves_jax_settings():

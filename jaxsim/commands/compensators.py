@@ -87,16 +87,19 @@ def run(args) -> int:
         print(json.dumps(public(result), indent=2))
         return 0
     print(f"{result['scenarios']} held-out scenarios (seed {result['held_out_seed']}), {args.pre_roll:g} s pre-roll + "
-          f"{args.exposure:g} s exposure; encoder error theta_ref - band encoder")
-    print(f"{'compensator':<22}{'rms p50':>10}{'rms p90':>10}{'rms max':>10}{'PtV p50':>10}{'PtV max':>10}"
-          f"{'pass':>9}")
+          f"{args.exposure:g} s exposure; error = theta_ref - band encoder [arcsec]; pass: rms <= "
+          f"{result['requirement']['rms_arcsec']:g} arcsec, PtV <= {result['requirement']['ptv_arcsec']:g} arcsec, "
+          "never at the torque limit")
+    heads = ("rms p50", "rms p90", "rms max", "PtV p50", "PtV max")
+    print(f"{'compensator':<22}" + "".join(f"{h + ' [arcsec]':>17}" for h in heads) + f"{'pass [%]':>10}")
     for name, c in result["compensators"].items():
         r, p = c["rms_arcsec"], c["ptv_arcsec"]
-        print(f"{name:<22}{r['p50']:>10.4g}{r['p90']:>10.4g}{r['max']:>10.4g}{p['p50']:>10.4g}{p['max']:>10.4g}"
-              f"{100 * c['pass_fraction']:>8.1f}%")
-    print("pairs (rms a - rms b, arcsec):")
+        print(f"{name:<22}" + "".join(f"{v:>17.4g}" for v in (r["p50"], r["p90"], r["max"], p["p50"], p["max"]))
+              + f"{100 * c['pass_fraction']:>10.1f}")
+    print("pairs: median of (rms a - rms b) [arcsec] with its bootstrap 95 % interval, Wilcoxon signed-rank p, "
+          "matched-pairs rank-biserial effect size (-1..1):")
     for q in result["pairs"]:
-        print(f"  {q['a']} - {q['b']}: median {q['median_diff_arcsec']:+.3g} [{q['ci95'][0]:+.3g}, "
+        print(f"  {q['a']} - {q['b']}: median {q['median_diff_arcsec']:+.3g} arcsec [{q['ci95'][0]:+.3g}, "
               f"{q['ci95'][1]:+.3g}], Wilcoxon p = {q['wilcoxon_p']:.3g}, rank-biserial {q['effect_size']:+.3f}")
     for f in files:
         print(f"wrote {f}", file=sys.stderr)

@@ -38,6 +38,9 @@ def load_compensators(models: list[str | Path], held_out_seed: int) -> list[Comp
     comps = [Compensator("classical", "none"), Compensator("lugre", "lugre")]
     names = {"classical", "lugre"}
     for m in models:
+        if not Path(m).is_file():
+            raise ValueError(f"--models {m}: no such file (a compensator checkpoint .npz of derot rl train --algo "
+                             "diffsim, or an SB3 model .zip with its .json)")
         policy = load_policy(m)
         env = policy.meta.get("env", {})
         if int(env.get("scenario_seed", -1)) == held_out_seed:
@@ -53,19 +56,16 @@ def load_compensators(models: list[str | Path], held_out_seed: int) -> list[Comp
 def run_comparison(models, n: int, pre_roll: float = 10.0, exposure: float = 120.0, seed: int = HELD_OUT_SEED,
                    lanes: int = 1024, progress: bool = True, campaign=None) -> dict:
     """Evaluate classical, lugre and each model on the same n held-out scenarios; the JSON result."""
-    from tqdm import tqdm
+    from ..progress import progress_bar
 
     comps = load_compensators(models, seed)
     sets, ids = held_out_ids(n, seed, campaign)
     metrics = {}
     for comp in comps:
-        bar = tqdm(total=len(ids), desc=comp.name, unit="scen", disable=not progress,
-                   bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}]")
-        try:
+        with progress_bar(len(ids), comp.name, "scen", disable=not progress,
+                          bar_format="{l_bar}{bar}| {n:.0f}/{total} scenarios [{elapsed}<{remaining}]{postfix}") as bar:
             metrics[comp.name] = evaluate_compensator(comp, sets, ids, pre_roll, exposure, lanes=lanes,
-                                                      progress=bar.update)
-        finally:
-            bar.close()
+                                                      progress=bar.advance)
     result = {
         "scenarios": int(len(ids)),
         "held_out_seed": int(seed),

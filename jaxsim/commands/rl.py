@@ -3,13 +3,9 @@
     derot rl train --algo diffsim --steps 150 --seed 0 --out out/diffsim.npz
     derot rl train --algo sac --steps 20000 --seed 0 --out out/sac.zip
 
---algo sac|td3|ppo: stable-baselines3 on the vectorised environment (--envs lanes in one jitted
-call), --steps environment steps, progress bar, checkpoints every --checkpoint-every steps next
-to MODEL.zip, a CSV log (MODEL.csv: SB3's progress.csv) and MODEL.json (the algorithm, the
-environment, the command). --algo diffsim: a small MLP trained by gradient descent through the
-differentiable JAX plant (jaxsim.rl.diffsim), --steps Adam iterations; saved as a compensator
-checkpoint (.npz, format in jaxsim/rl/policies.py) with a CSV log beside it. Training scenarios:
-the campaign scenario space with seed --scenario-seed (default 1; the held-out comparison uses 0).
+`derot rl train --help` lists the algorithms, the files written and every option with its unit.
+sac, td3 and ppo need the `rl` extra (stable-baselines3 and torch: pip install 'derot[rl]'; the
+CPU build: see README); diffsim needs only the core install.
 """
 
 from __future__ import annotations
@@ -23,42 +19,101 @@ NAME = "rl"
 HELP = "train learned friction compensators (stable-baselines3 SAC/TD3/PPO, or diffsim through the JAX plant)"
 ALGOS = ("sac", "td3", "ppo", "diffsim")
 
+# The environment's defaults, written out so that the parser imports no JAX (jaxsim.rl.core imports it):
+# tests/test_install_extras.py checks them against jaxsim.rl.core and jaxsim.rl.diffsim.
+TICKS_PER_STEP = 5  # controller periods per environment step (core.TICKS_PER_STEP); 1 kHz micado controller
+STEP_MS = 5  # ms of plant time per environment step
+PRE_ROLL_MS = 5  # ms, the classical loop alone from rest before the first observation (core.PRE_ROLL)
+EXPOSURE = 10.0  # s, the episode (core.EXPOSURE)
+OBSERVATION = ("position_error", "velocity_error", "omega_ref", "alpha_ref", "sin_theta", "cos_theta",
+               "motor_velocity", "classical_torque")  # core.OBSERVATION's names, in order
+DIFFSIM_LEARNING_RATE = 3e-3
+DIFFSIM_BATCH = 16
+
+TRAIN_DESCRIPTION = f"""\
+Train one learned friction compensator on the Derotator-v0 environment
+(docs/rl.md).
+
+An episode is one field-rotation track of the campaign scenario space on the
+micado derotator. The classical closed loop starts from rest and runs alone
+for {PRE_ROLL_MS} ms; then, for --exposure s, the compensator adds a torque to the
+classical controller's command once per environment step ({TICKS_PER_STEP} controller
+periods = {STEP_MS} ms of plant time; the default {EXPOSURE:g} s episode is {EXPOSURE * 1000 / STEP_MS:.0f} steps).
+
+Training scenarios are drawn with campaign seed --scenario-seed (default 1);
+seed 0 is kept for the held-out comparison of `derot compensators`.
+
+Algorithms (--algo):
+  sac, td3, ppo  stable-baselines3 on the vectorised environment: --envs
+                 lanes stepped in one jitted call, MLP [64, 64] (ReLU for
+                 sac/td3, tanh for ppo); --steps counts environment steps
+                 over all lanes. Needs the rl extra (stable-baselines3 and
+                 torch): pip install 'derot[rl]' (the CPU build: README).
+                 Writes MODEL.zip, MODEL.json (algorithm, environment,
+                 command: what `derot compensators --models MODEL.zip`
+                 needs), MODEL.csv (SB3's progress log) and checkpoints
+                 MODEL_ckpt/ALGO_N_steps.zip.
+  diffsim        a small MLP ({len(OBSERVATION)} -> 32 -> 32 -> 1, tanh) trained by Adam
+                 through the differentiable JAX plant (jaxsim.rl.diffsim);
+                 --steps counts Adam iterations, each over --envs whole
+                 episodes. Core install only, no torch. Writes MODEL.npz
+                 (a compensator checkpoint, format in jaxsim/rl/policies.py)
+                 and MODEL.csv (loss, gradient norm, validation return per
+                 iteration).
+
+Examples:
+  derot rl train --algo diffsim --steps 150 --seed 0 --learning-rate 1e-3 \\
+      --out out/diffsim.npz
+  derot rl train --algo sac --steps 20000 --seed 0 --out out/sac.zip
+  derot compensators --models out/diffsim.npz out/sac.zip --n 64 --exposure 10
+"""
+
 
 def add_arguments(parser) -> None:
+    import argparse
+
     sub = parser.add_subparsers(dest="rl_command", metavar="SUBCOMMAND", required=True,
                                 help="train: train one compensator")
-    t = sub.add_parser("train", help="train one compensator", description=__doc__)
+    t = sub.add_parser("train", help="train one compensator", description=TRAIN_DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     t.add_argument("--algo", choices=ALGOS, required=True,
-                   help="learner: sac, td3, ppo (stable-baselines3) or diffsim (gradient through the plant)")
-    t.add_argument("--steps", type=positive_int, required=True,
-                   help="environment steps (SB3; one step = 5 ms of plant time by default) or Adam iterations "
-                        "(diffsim)")
-    t.add_argument("--seed", type=nonnegative_int, default=0, help="training seed (networks, scenario draws; default 0)")
-    t.add_argument("--out", required=True, help="output model: MODEL.zip (SB3) or MODEL.npz (diffsim)")
-    t.add_argument("--envs", type=positive_int, default=None,
-                   help="environment lanes stepped together (SB3; default 16 for sac/td3, 64 for ppo) or "
-                        "scenarios per gradient batch (diffsim; default 16)")
-    t.add_argument("--scenario-seed", type=nonnegative_int, default=1,
-                   help="campaign seed of the training scenarios (default 1; must differ from the held-out seed 0)")
-    t.add_argument("--learning-rate", type=float, default=None,
-                   help="learning rate (default: SB3's for the algorithm; diffsim 3e-3)")
-    t.add_argument("--checkpoint-every", type=positive_int, default=None,
-                   help="SB3: save a checkpoint every this many environment steps (default steps / 4); "
-                        "diffsim: unused")
+                   help="learner: sac, td3, ppo (stable-baselines3; the rl extra) or diffsim (gradient through "
+                        "the JAX plant); see Algorithms above")
+    t.add_argument("--steps", type=positive_int, required=True, metavar="N",
+                   help=f"sac/td3/ppo: environment steps in all, summed over the lanes (one step = "
+                        f"{STEP_MS} ms of plant time); diffsim: Adam iterations")
+    t.add_argument("--seed", type=nonnegative_int, default=0, metavar="N",
+                   help="training seed: network initialisation, exploration, scenario draws (default 0)")
+    t.add_argument("--out", required=True, metavar="MODEL",
+                   help="output file: MODEL.zip (sac/td3/ppo) or MODEL.npz (diffsim); the files listed above "
+                        "are written beside it")
+    t.add_argument("--envs", type=positive_int, default=None, metavar="N",
+                   help="sac/td3/ppo: environment lanes stepped together (default 16 for sac/td3, 64 for ppo); "
+                        f"diffsim: scenarios (whole episodes) per gradient batch (default {DIFFSIM_BATCH})")
+    t.add_argument("--scenario-seed", type=nonnegative_int, default=1, metavar="N",
+                   help="campaign seed of the training scenarios (default 1; 0, the held-out seed of "
+                        "derot compensators, is refused)")
+    t.add_argument("--learning-rate", type=float, default=None, metavar="LR",
+                   help="optimiser step size, dimensionless (default: SB3's for the algorithm, 3e-4 for sac "
+                        "and ppo, 1e-3 for td3; diffsim 3e-3, the start of a cosine decay to 5 %% of it)")
+    t.add_argument("--checkpoint-every", type=positive_int, default=None, metavar="N",
+                   help="sac/td3/ppo: save a checkpoint every N environment steps, summed over the lanes "
+                        "(default --steps / 4); diffsim: unused")
     t.add_argument("--compensation", choices=("none", "lugre"), default="none",
                    help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
-                        "on the model-based LuGre compensation)")
-    from ..rl.core import EXPOSURE, TICKS_PER_STEP
-
-    t.add_argument("--exposure", type=float, default=EXPOSURE,
-                   help=f"s of episode from rest (default {EXPOSURE:g}: steps of {TICKS_PER_STEP} controller periods)")
-    t.add_argument("--validate-every", type=nonnegative_int, default=25,
-                   help="diffsim: measure the environment return on 32 fixed training scenarios every this many "
-                        "iterations and keep the best policy (default 25; 0: off, the last policy)")
-    t.add_argument("--inputs", default=None,
-                   help="diffsim: comma-separated observation columns the network sees (default all; names in "
-                        "jaxsim.rl.core.OBSERVATION, e.g. position_error,omega_ref,alpha_ref,sin_theta,cos_theta)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+                        "on the model-based LuGre friction compensation)")
+    t.add_argument("--exposure", type=float, default=EXPOSURE, metavar="S",
+                   help=f"episode length, s of plant time after the {PRE_ROLL_MS} ms classical pre-roll from rest "
+                        f"(default {EXPOSURE:g}: {EXPOSURE * 1000 / STEP_MS:.0f} steps)")
+    t.add_argument("--validate-every", type=nonnegative_int, default=25, metavar="N",
+                   help="diffsim: every N Adam iterations measure the environment return (the real plant) on 32 "
+                        "fixed training scenarios and keep the best policy (default 25; 0: off, keep the last); "
+                        "sac/td3/ppo: unused")
+    t.add_argument("--inputs", default=None, metavar="COLS",
+                   help="diffsim: the observation columns the network sees, comma-separated without spaces, "
+                        "e.g. position_error,omega_ref,alpha_ref (default all: " + ", ".join(OBSERVATION) +
+                        "; docs/rl.md); sac/td3/ppo: unused")
+    t.add_argument("--quiet", action="store_true", help="no progress bar (on stderr)")
 
 
 def run(args) -> int:
@@ -77,8 +132,8 @@ def run(args) -> int:
         from ..rl.policies import save_policy
 
         log = args.out[:-4] + ".csv"
-        policy = train_diffsim(args.steps, seed=args.seed, batch=args.envs or 16,
-                               learning_rate=args.learning_rate or 3e-3,
+        policy = train_diffsim(args.steps, seed=args.seed, batch=args.envs or DIFFSIM_BATCH,
+                               learning_rate=args.learning_rate or DIFFSIM_LEARNING_RATE,
                                env_kwargs={"scenario_seed": args.scenario_seed, "compensation": args.compensation,
                                            "exposure": args.exposure}, log_csv=log,
                                validate_every=args.validate_every,
@@ -91,6 +146,9 @@ def run(args) -> int:
         return 0
     if not args.out.endswith(".zip"):
         raise UserError(f"--algo {args.algo} saves a stable-baselines3 model: --out must end in .zip")
+    from ..rl import require_sb3
+
+    require_sb3(f"--algo {args.algo}")  # before JAX starts: the one-line error comes at once
     from ..rl.sb3 import train_sb3
 
     info = train_sb3(args.algo, args.steps, seed=args.seed, out=args.out, n_envs=args.envs,

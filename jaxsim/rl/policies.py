@@ -76,7 +76,7 @@ def save_policy(path, policy: Policy) -> None:
 
 
 def load_policy(path) -> Policy:
-    """A compensator checkpoint (.npz, above) or a stable-baselines3 model (.zip)."""
+    """A compensator checkpoint (.npz, above; numpy only) or a stable-baselines3 model (.zip; the `rl` extra)."""
     path = Path(path)
     if path.suffix == ".zip":
         return load_sb3(path)
@@ -91,10 +91,15 @@ def load_policy(path) -> Policy:
 
 
 def load_sb3(path) -> Policy:
-    """The deterministic actor of a stable-baselines3 SAC / TD3 / PPO model saved by `derot rl train`."""
-    from stable_baselines3 import PPO, SAC, TD3
+    """The deterministic actor of a stable-baselines3 SAC / TD3 / PPO model saved by `derot rl train`.
+
+    Needs the `rl` extra (stable-baselines3, torch): without it a jaxsim.cli.UserError of one line."""
+    from . import require_sb3
 
     path = Path(path)
+    require_sb3(f"loading {path} (a stable-baselines3 model)")
+    from stable_baselines3 import PPO, SAC, TD3
+
     meta_path = path.with_suffix(".json")
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
     algo = meta.get("algo")

@@ -5,6 +5,8 @@ no subprocesses, so nothing forks after JAX has started). Networks: MLP [64, 64]
 PPO tanh), small enough for the 2-core CPU and for the JAX evaluation (jaxsim.rl.policies.from_sb3).
 Writes MODEL.zip, MODEL.json (algorithm, environment, command: what `derot compensators` needs),
 MODEL.csv (SB3's logger, CSV) and checkpoints MODEL_ckpt/..._steps.zip.
+
+stable-baselines3 and torch (the `rl` extra) are imported when training starts, not with this module.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from .scenarios import TRAIN_SCENARIOS
 def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = None, learning_rate: float | None = None,
               checkpoint_every: int | None = None, scenario_seed: int = 1, compensation: str = "none",
               exposure: float = core.EXPOSURE, progress: bool = True, command: str = "") -> dict:
+    from . import require_sb3
+
+    require_sb3(f"--algo {algo}")
     import torch
     from stable_baselines3 import PPO, SAC, TD3
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -63,7 +68,8 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
     every = checkpoint_every or max(1, steps // 4)
     ckpt = CheckpointCallback(save_freq=max(1, every // n_envs), save_path=str(stem) + "_ckpt", name_prefix=algo)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=steps, callback=ckpt, progress_bar=progress)
+    callbacks = [ckpt, _progress_bar(steps)] if progress else [ckpt]
+    model.learn(total_timesteps=steps, callback=callbacks)
     wall = round(time.perf_counter() - t0, 1)
     model.save(str(outp))
     log = Path(str(stem) + ".csv")
@@ -74,3 +80,23 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
     meta_path = outp.with_suffix(".json")
     meta_path.write_text(json.dumps(meta, indent=2) + "\n")
     return {"wall_s": wall, "log": str(log), "meta": str(meta_path)}
+
+
+def _progress_bar(total: int):
+    """An SB3 callback: a tqdm bar over the environment steps (SB3's progress_bar=True also needs `rich`,
+    which is no dependency)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class ProgressBar(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, desc="steps", unit="step")
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return ProgressBar()

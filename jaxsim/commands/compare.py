@@ -11,10 +11,17 @@ The residuals are decimated to a 40 Hz band (the IDIM-LS protocol, docs/diagnosi
 Views: against time, bearing angle, velocity, direction, near reversals; spectra in
 time and angle; the worst 1 s segments (relative to the channel's rms).
 
+Channels a run's columns do not allow are reported as skipped, with the reason (in the
+table and as "skipped" in the JSON); a channel is formed from the runs that allow it. Runs
+that allow no channel at all (t and theta only): the skipped channels are printed and the
+exit status is 2, with one line on stderr saying what to add.
+
+Progress on stderr (--quiet: none); stdout holds the table or the JSON only.
+
 Examples:
   derot compare runs/*.csv --config test_stand
   derot compare ../shared/data/emps/emps_estimation.csv --config emps --json
-  derot compare runs/*.csv --config fitted.toml --plots out/compare
+  derot compare runs/*.csv --config out/fitted.toml --plots out/compare
 """
 
 from __future__ import annotations
@@ -34,38 +41,58 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
-    from jaxsim.diagnosis import Analysis
-    from jaxsim.diagnosis.plots import plot_channel
+    from jaxsim.cli import UserError
 
-    from .diagnosis_common import load, table
+    from .diagnosis_common import channel_plan, load, num, table, worst_segment_lines
 
     config, runs, names = load(args)
-    analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
-    report, step = analysis.compare()
-    if args.plots:
-        for ch, s in step.stats.items():
-            plot_channel(step, ch, s.unit, config.axis, Path(args.plots) / f"compare_{ch}.png")
+    plan = channel_plan(args, config, runs, names)
+    if not plan.formed():  # nothing to compare: say what is skipped, and fail
+        if args.json:
+            print(json.dumps({"config": config.name, "runs": names, "channels": {}, "skipped": plan.skipped,
+                              "worst_segments": []}, indent=1))
+        else:
+            print(f"configuration {config.name}, {len(runs)} run(s)")
+            print(table({}, plan.skipped))
+        raise UserError(plan.missing())
+
+    from jaxsim.diagnosis import Analysis
+    from jaxsim.diagnosis.plots import plot_channel
+    from jaxsim.diagnosis.steps import step_bar
+
+    with step_bar("compare", total=1, quiet=args.quiet) as progress:
+        progress("prepare (filters, model)")
+        analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
+        report, step = analysis.compare(progress=progress)
+        progress.expect(1)
+        progress("views")
+        views = analysis.views(step)
+        if args.plots:
+            progress.expect(len(step.stats))
+            for ch, s in step.stats.items():
+                progress(f"plot {ch}")
+                plot_channel(step, ch, s.unit, config.axis, Path(args.plots) / f"compare_{ch}.png")
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
     for name in analysis.resampled:
         print(f"note: {name} is not uniformly sampled; resampled onto its median step")
     print(f"configuration {config.name}, {len(runs)} run(s)")
-    print(table(report["channels"]))
-    views = analysis.views(step)
+    print(table(report["channels"], report["skipped"]))
+    units = {ch: s["unit"] for ch, s in report["channels"].items()}
     for ch, v in views.items():
         d, rv = v["by_direction"], v["near_reversals"]
         parts = [f"{ch}:"]
         if d["positive"] is not None and d["negative"] is not None:
-            parts.append(f"mean residual +dir {d['mean_positive']:.3g} / -dir {d['mean_negative']:.3g}")
-        if rv["rms_near"] is not None:
-            parts.append(f"rms near reversals {rv['rms_near']:.3g} vs elsewhere {rv['rms_elsewhere']:.3g}")
+            parts.append(f"mean residual +dir {num(d['mean_positive'], units[ch])} / "
+                         f"-dir {num(d['mean_negative'], units[ch])}")
+        if rv["rms_near"] is not None and rv["rms_elsewhere"] is not None:
+            parts.append(f"rms near reversals {num(rv['rms_near'], units[ch])} "
+                         f"vs elsewhere {num(rv['rms_elsewhere'], units[ch])}")
         print("  " + parts[0] + " " + "; ".join(parts[1:]))
-    print("worst segments:")
-    for s in report["worst_segments"]:
-        print(f"  {Path(s['run']).name:<24} {s['channel']:<9} t {s['t_start']:8.2f}-{s['t_end']:8.2f} s  rms {s['rms']:.3g}"
-              f"  angle {s['angle_range'][0]:.3f}..{s['angle_range'][1]:.3f}"
-              f"  velocity {s['velocity_range'][0]:.3g}..{s['velocity_range'][1]:.3g}")
+    print("worst segments (1 s, by rms relative to the channel's):")
+    for line in worst_segment_lines(report["worst_segments"], units, config.axis):
+        print(line)
     if args.plots:
         print(f"plots in {args.plots}")
     return 0

@@ -3,11 +3,19 @@
 First the configuration's nominal friction (Fc, Fv; Fs and vs where it has a
 Stribeck dip) and the load inertia are refitted to the torque channel, so a merely
 mis-identified Stribeck curve is not blamed on a missing effect. Then every
-registered effect (derot effects) is fitted to the residuals of all channels
-(Levenberg-Marquardt through the JAX replay) and scored by BIC with effective
-sample counts: score = -(delta BIC), significant above 10. Effects are named by
+registered effect (derot effects) is fitted to the residuals of the torque and
+kinematic channels (Levenberg-Marquardt through the JAX replay) and scored by BIC
+with effective sample counts: score = -(delta BIC), significant above 10. Effects are named by
 forward selection: the best significant one joins the model, the rest are scored
 again. `missing` is empty when nothing is.
+
+Without a torque channel (no tau_motor column) the base refit is skipped, with the
+reason, and the effects are scored on the channels that remain: the tracking channel,
+closed-loop replays, batched (minutes: on EMPS 3 min against 33 s with the torque).
+Channels a run's columns do not allow are reported as skipped, with the reason. Runs
+that allow no channel (t and theta only): exit status 2, one line saying what to add.
+
+Progress on stderr (--quiet: none); stdout holds the table or the JSON only.
 
 Examples:
   derot diagnose runs/*.csv --config test_stand
@@ -29,22 +37,37 @@ def add_arguments(p):
 def run(args) -> int:
     import json
 
-    from jaxsim.diagnosis import Analysis
+    from jaxsim.cli import UserError
 
-    from .diagnosis_common import load, table
+    from .diagnosis_common import channel_plan, load, table, value_with_error
 
     config, runs, names = load(args)
-    analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
-    result = analysis.diagnose()
+    plan = channel_plan(args, config, runs, names)
+    if not plan.formed():
+        raise UserError(plan.missing())
+
+    from jaxsim.diagnosis import Analysis
+    from jaxsim.diagnosis.steps import step_bar
+
+    with step_bar("diagnose", total=1, quiet=args.quiet) as progress:
+        progress("prepare (filters, model)")
+        analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
+        result = analysis.diagnose(progress=progress)
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
     print(f"configuration {config.name}, {len(runs)} run(s)")
-    print("base refit (torque channel):")
-    for k, v in result["base_fit"]["params"].items():
-        print(f"  {k:<28} {v['value']:>12.5g} +- {v['std']:.2g}")
-    print(table(result["channels"]))
-    print(f"\n{'effect':<20} {'channel':<10} {'explained':>9} {'score':>10}  significant")
+    base = result["base_fit"]
+    if "skipped" in base:
+        print(f"base refit: skipped, {base['skipped']}")
+    else:
+        print("base refit (torque channel):")
+        for k, v in base["params"].items():
+            print(f"  {k:<28} {value_with_error(v['value'], v['std'], v['unit'])}")
+    print(table(result["channels"], result["skipped"]))
+    print(f"\ncandidates scored on the {' and '.join(result['scored_on'])} channel"
+          f"{'s' if len(result['scored_on']) > 1 else ''} (score = -delta BIC, significant above 10):")
+    print(f"{'effect':<20} {'channel':<10} {'explained':>9} {'score':>10}  significant")
     for c in result["candidates"]:
         print(f"{c['effect']:<20} {c['channel']:<10} {100 * c['explained_fraction']:>8.1f}% {c['score']:>10.1f}  "
               f"{'yes' if c['significant'] else 'no'}")

@@ -1,16 +1,26 @@
-"""Shared arguments and loading for compare, diagnose and fit (not a subcommand)."""
+"""Shared arguments, loading and printing for compare, diagnose and fit (not a subcommand).
+
+Numbers are printed with their unit at about 4 significant digits, a fitted value at the precision
+its standard error supports (the error to 2 digits); the JSON keeps full precision."""
 
 from __future__ import annotations
+
+import math
+
+CHANNEL_ORDER = ("torque", "kinematic", "tracking")
 
 
 def add_run_arguments(p):
     p.add_argument("runs", nargs="+", metavar="RUN.csv",
-                   help="measured or simulated runs in the measurement format (shared/spec/measurement-format.md)")
+                   help="measured or simulated runs in the measurement format (shared/spec/measurement-format.md): "
+                        "t and theta required; tau_motor (torque channel), theta_motor (kinematic channel) and "
+                        "theta_ref (tracking channel) used where present, the channels a run lacks reported as skipped")
     p.add_argument("--config", metavar="NAME|FILE.toml",
                    help="model configuration (derot config list) or a TOML file; default: the runs' sidecar 'config'")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
     p.add_argument("--no-tracking", action="store_true",
                    help="skip the tracking channel (the closed-loop replay of theta_ref)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it is drawn on stderr, never on stdout)")
 
 
 def load(args):
@@ -34,9 +44,106 @@ def load(args):
     return config, runs, [str(p) for p in args.runs]
 
 
-def table(channels: dict) -> str:
-    lines = [f"{'channel':<10} {'rms':>12} {'unit':<5} {'relative':>9} {'noise floor':>12}"]
-    for ch, s in channels.items():
-        lines.append(f"{ch:<10} {s['rms']:>12.4g} {s['unit']:<5} {100 * s['relative_error']:>8.2f}% "
-                     f"{s['noise_floor']:>12.4g}")
+def channel_plan(args, config, runs, names):
+    """The channels the runs allow (`jaxsim.diagnosis.plan`), before any work is done."""
+    from jaxsim.diagnosis.plan import plan_channels
+
+    return plan_channels([r.columns for r in runs], names, config.name, config.has("transmission"),
+                         tracking=not args.no_tracking)
+
+
+# -- numbers with units -------------------------------------------------------------------------
+def num(x, unit: str = "", digits: int = 4) -> str:
+    """x at `digits` significant digits, with its unit."""
+    if x is None:
+        return "n/a"
+    x = float(x)
+    text = _sig(x, digits) if math.isfinite(x) and x != 0 else str(0.0 if x == 0 else x)
+    return f"{text} {_unit(unit)}".rstrip()
+
+
+def _unit(unit: str) -> str:
+    return "" if unit == "1" else unit  # a ratio: no unit written
+
+
+def _sig(x: float, digits: int) -> str:
+    text = f"{x:#.{digits}g}"
+    if "e" in text:
+        mant, exp = text.split("e")
+        return mant.rstrip(".") + "e" + exp
+    return text.rstrip(".")
+
+
+def value_with_error(value, std, unit: str = "", max_digits: int = 6) -> str:
+    """'95.22 +- 0.19 kg': the value to the digits its standard error supports (the error to 2 digits;
+    4 significant digits without an error, at most `max_digits`); arrays element by element."""
+    if isinstance(value, (list, tuple)):
+        stds = std if isinstance(std, (list, tuple)) else [std] * len(value)
+        inner = ", ".join(value_with_error(v, s, "", max_digits) for v, s in zip(value, stds, strict=True))
+        return f"[{inner}] {_unit(unit)}".rstrip()
+    value, std = float(value), float(std) if std is not None else float("nan")
+    if not math.isfinite(value):
+        return f"{value} {_unit(unit)}".rstrip()
+    if not math.isfinite(std) or std <= 0:
+        return num(value, unit)
+    last = math.floor(math.log10(std)) - 1  # decimal exponent of the error's second digit
+    lead = math.floor(math.log10(abs(value))) if value != 0 else last
+    digits = min(max(lead - last + 1, 2), max_digits)
+    return f"{_sig(value, digits)} +- {_sig(std, 2)} {_unit(unit)}".rstrip()
+
+
+def percent(x) -> str:
+    return "n/a" if x is None or not math.isfinite(float(x)) else f"{100 * float(x):.2f} %"
+
+
+# -- tables -------------------------------------------------------------------------------------
+def table(channels: dict, skipped: dict | None = None) -> str:
+    """Channel statistics with units, rms against the noise floor; the skipped channels with their reason."""
+    skipped = skipped or {}
+    rows = [("channel", "rms", "noise floor", "rms/floor", "relative")]
+    for ch in [c for c in CHANNEL_ORDER if c in channels or c in skipped] + \
+            [c for c in channels if c not in CHANNEL_ORDER]:
+        if ch in channels:
+            s = channels[ch]
+            ratio = s["rms"] / s["noise_floor"] if s["noise_floor"] > 0 else float("nan")
+            rows.append((ch, num(s["rms"], s["unit"]), num(s["noise_floor"], s["unit"]), num(ratio, digits=3),
+                         percent(s["relative_error"])))
+            if ch in skipped:
+                rows.append(("", f"(in part) skipped: {skipped[ch]}"))
+        else:
+            rows.append((ch, f"skipped, {skipped[ch]}"))
+    widths = [max(len(r[i]) for r in rows if len(r) == 5) for i in range(5)]
+    widths[0] = max(len(r[0]) for r in rows)
+    lines = []
+    if not channels:
+        rows = rows[1:]  # no statistics: no header
+    for r in rows:
+        if len(r) == 5:
+            lines.append(f"{r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]:>{widths[2]}}  {r[3]:>{widths[3]}}  "
+                         f"{r[4]:>{widths[4]}}".rstrip())
+        else:
+            lines.append(f"{r[0]:<{widths[0]}}  {r[1]}")
     return "\n".join(lines)
+
+
+def skipped_lines(skipped: dict) -> list[str]:
+    return [f"{ch}: skipped, {why}" for ch, why in skipped.items()]
+
+
+def position_units(axis: str) -> tuple[str, str]:
+    """(angle unit, velocity unit) of the bearing on this axis."""
+    return ("m", "m/s") if axis == "linear" else ("rad", "rad/s")
+
+
+def worst_segment_lines(segments: list[dict], units: dict, axis: str) -> list[str]:
+    from pathlib import Path
+
+    angle, velocity = position_units(axis)
+    out = []
+    for s in segments:
+        a0, a1 = s["angle_range"]
+        v0, v1 = s["velocity_range"]
+        out.append(f"  {Path(s['run']).name:<20} {s['channel']:<9} t {s['t_start']:.2f}-{s['t_end']:.2f} s"
+                   f"  rms {num(s['rms'], units.get(s['channel'], ''))}"
+                   f"  angle {a0:.4g}..{a1:.4g} {angle}  velocity {v0:.4g}..{v1:.4g} {velocity}")
+    return out

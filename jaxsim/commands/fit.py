@@ -9,12 +9,21 @@ written is usable wherever one is (derot compare --config FITTED.toml, derot
 simulate --config FITTED.toml): fitted values with their source, the effects as
 [effects.NAME] tables.
 
+Without a torque channel (no tau_motor column) the base refit is skipped, with the
+reason, and the --add effects are fitted on the tracking channel (closed-loop replays:
+minutes); without --add there is then nothing to fit (exit status 2). Channels a run's
+columns do not allow are reported as skipped. Runs that allow no channel (t and theta
+only): exit status 2, one line saying what to add, nothing written.
+
 JSON: before (the configuration as given) and after (fitted), each channel's rms and
-relative error; noise_floor; params {NAME: {value, std}}; steps of the loop.
+relative error; noise_floor; units; params {NAME: {value, std, unit}}; skipped
+{channel: reason}; fitted_on; steps of the loop.
+
+Progress on stderr (--quiet: none); stdout holds the tables or the JSON only.
 
 Examples:
-  derot fit runs/*.csv --config test_stand --add backlash --out fitted.toml
-  derot fit ../shared/data/emps/emps_estimation.csv --config emps --add friction_asymmetry --out emps_fit.toml --json
+  derot fit runs/*.csv --config test_stand --add backlash --out out/fitted.toml --plot out/steps.png
+  derot fit ../shared/data/emps/emps_estimation.csv --config emps --add friction_asymmetry --out out/emps_fit.toml --json
 """
 
 from __future__ import annotations
@@ -33,7 +42,8 @@ def add_arguments(p):
     p.add_argument("--out", required=True, metavar="FITTED.toml", help="where to write the fitted configuration")
     p.add_argument("--name", help="name of the fitted configuration (default: the output file's stem)")
     p.add_argument("--plot", metavar="FIGURE.png",
-                   help="figure of each channel's residual at each step (nominal, refit, + effect ...)")
+                   help="figure of each channel's residual at each step (nominal, refit, + effect ...) and its rms "
+                        "against the noise floor")
 
 
 def run(args) -> int:
@@ -41,11 +51,8 @@ def run(args) -> int:
     from pathlib import Path
 
     from jaxsim.cli import UserError
-    from jaxsim.diagnosis import Analysis
-    from jaxsim.diagnosis.configio import fitted_config_text, write_fitted_config
-    from jaxsim.diagnosis.plots import plot_steps
 
-    from .diagnosis_common import load, table
+    from .diagnosis_common import channel_plan, load, table, value_with_error
 
     config, runs, names = load(args)
     add, only = [], {}
@@ -56,28 +63,45 @@ def run(args) -> int:
         add.append(name)
         if keys.strip():
             only[name] = tuple(k.strip() for k in keys.split(",") if k.strip())
+    plan = channel_plan(args, config, runs, names)
+    if not plan.formed():
+        raise UserError(plan.missing())
+
+    from jaxsim.diagnosis import Analysis
+    from jaxsim.diagnosis.configio import fitted_config_text, write_fitted_config
+    from jaxsim.diagnosis.plots import plot_steps
+    from jaxsim.diagnosis.steps import step_bar
+
     analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
-    result, steps, state = analysis.fit(add, only=only)
+    analysis.check_fit(add, only)  # refused before the progress bar starts: one line on stderr
     out = Path(args.out)
-    sources = {}
-    where = ", ".join(Path(n).name for n in names)
-    for label, v in result["params"].items():
-        std = v["std"] if not isinstance(v["std"], list) else max(v["std"])
-        sources[label] = f"derot fit on {where} (std {std:.3g})"
-    text = fitted_config_text(config, state.params, sources, list(config.effects) + add,
-                              args.name or out.stem, f"{config.name} fitted by derot fit to {where}"
-                              + (f" with {', '.join(add)}" if add else ""))
-    write_fitted_config(out, text)
-    if args.plot:
-        plot_steps(steps, Path(args.plot))
+    with step_bar("fit", total=1, quiet=args.quiet) as progress:
+        result, steps, state = analysis.fit(add, only=only, progress=progress)
+        progress.expect(1 + bool(args.plot))
+        progress(f"write {out.name}")
+        sources = {}
+        where = ", ".join(Path(n).name for n in names)
+        for label, v in result["params"].items():
+            std = v["std"] if not isinstance(v["std"], list) else max(v["std"])
+            sources[label] = f"derot fit on {where} (std {std:.3g} {v['unit']})".replace(" )", ")")
+        text = fitted_config_text(config, state.params, sources, list(config.effects) + add,
+                                  args.name or out.stem, f"{config.name} fitted by derot fit to {where}"
+                                  + (f" with {', '.join(add)}" if add else ""))
+        write_fitted_config(out, text)
+        if args.plot:
+            progress(f"plot {Path(args.plot).name}")
+            plot_steps(steps, Path(args.plot), title=f"derot fit: {config.name} on {where}")
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
+    if "base_fit_skipped" in result:
+        print(f"base refit: skipped, {result['base_fit_skipped']}")
     for st in steps:
         print(f"-- {st.label}")
-        print(table({ch: s.as_dict() for ch, s in st.stats.items()}))
-    print("\nfitted parameters:")
+        print(table({ch: s.as_dict() for ch, s in st.stats.items()}, result["skipped"] if st is steps[0] else None))
+    print(f"\nfitted parameters (on the {' and '.join(result['fitted_on'])} channel"
+          f"{'s' if len(result['fitted_on']) > 1 else ''}):")
     for k, v in result["params"].items():
-        print(f"  {k:<32} {v['value']!s:>40} +- {v['std']!s}")
-    print(f"\nwrote {out}")
+        print(f"  {k:<32} {value_with_error(v['value'], v['std'], v['unit'])}")
+    print(f"\nwrote {out}" + (f" and {args.plot}" if args.plot else ""))
     return 0

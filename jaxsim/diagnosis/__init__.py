@@ -3,10 +3,13 @@
 - `signals`: the IDIM-LS preparation (zero-phase Butterworth, central differences,
   parallel decimation), noise floors and effective sample counts;
 - `channels`: the torque and kinematic replays through the JAX model;
-- `tracking`: the closed-loop replay of a run's reference;
+- `tracking`: the closed-loop replay of a run's reference (batched; the fitted channel where
+  the runs have no torque);
 - `views`: residual against time, angle, velocity, direction, reversals; spectra; worst segments;
 - `candidates`, `fitting`: effects as fit candidates, Levenberg-Marquardt through the replay, BIC;
+- `plan`: which channels a set of runs' columns allows, and why the others are skipped;
 - `workflow`: `Analysis` (compare, diagnose, fit); `configio`: the fitted configuration;
+- `steps`: the commands' progress (named steps on one bar, stderr);
 - `demo`: test-stand runs with hidden effects (`derot demo-data`); `plots`: the figures.
 
 Tutorial: docs/diagnosis.md.

@@ -47,9 +47,9 @@ from jaxsim.effects import Active, EffectContext, MeshReplay
 from jaxsim.friction import BristleStep, stribeck_level
 from jaxsim.mechanics import build_mechanics
 
+from .plan import CHANNELS, plan_channels, prepared_columns  # noqa: F401  (CHANNELS re-exported)
 from .signals import EDGE_S, Prepared, decimate, edge_samples, noise_floor
 
-CHANNELS = ("torque", "kinematic", "tracking")
 KINEMATIC_ITERATIONS = 8  # fixed-point iterations for twist-dependent forces
 
 
@@ -220,15 +220,24 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
 
 
 class Replay:
-    """Runs prepared for replay through one model structure (concatenated, full rate)."""
+    """Runs prepared for replay through one model structure (concatenated, full rate).
 
-    def __init__(self, model, preps: list[Prepared], params: dict):
+    `runs`: channel -> indices of the runs it is formed from (`jaxsim.diagnosis.plan`; default: what
+    the runs' columns allow). A run without `tau_motor` is replayed with zero torque (its predictions
+    are not compared with anything); the motor side is the motor encoder's only when every run has one."""
+
+    def __init__(self, model, preps: list[Prepared], params: dict, runs: dict[str, list[int]] | None = None):
         self.model = model
         self.preps = preps
-        self.has_torque = all(p.tau is not None for p in preps)
+        if runs is None:
+            runs = plan_channels([prepared_columns(p) for p in preps], [p.name for p in preps], "",
+                                 model.structure.has_transmission).runs
+        self.runs = {ch: list(runs[ch]) for ch in ("torque", "kinematic") if runs.get(ch)}
         self.has_motor = all(p.theta_motor is not None for p in preps)
-        self.has_kinematic = self.has_torque and self.has_motor and model.structure.has_transmission
-        self.has_tracking = all(p.theta_ref is not None for p in preps)
+        self.has_torque = "torque" in self.runs
+        self.has_kinematic = "kinematic" in self.runs and self.has_motor and model.structure.has_transmission
+        if not self.has_kinematic:
+            self.runs.pop("kinematic", None)
         self.bounds = np.cumsum([0] + [p.n for p in preps])
 
         def cat(get):
@@ -268,6 +277,10 @@ class Replay:
         j_e1, d_e1 = float(mech.M[e1, e1]), float(mech.D[e1, e1])
         idx, sign = [], []
         for b, pr in zip(bounds[:-1], preps, strict=True):
+            if pr.tau is None:  # no torque: no kinematic channel for this run, any start will do
+                idx.append(int(b))
+                sign.append(1.0)
+                continue
             m = n1 * pr.tau - j_e1 * pr.am / n1 - d_e1 * pr.vm / n1
             sigma = np.median(np.abs(np.diff(m))) / 0.954 if m.size > 1 else 0.0
             above = np.abs(m) > level * max(sigma, 1e-300)
@@ -284,27 +297,27 @@ class Replay:
 
     # -- channel bookkeeping -------------------------------------------------------------------
     def channels(self) -> list[str]:
-        out = []
-        if self.has_torque:
-            out.append("torque")
-        if self.has_kinematic:
-            out.append("kinematic")
-        return out
+        return [ch for ch in ("torque", "kinematic") if ch in self.runs]
+
+    def preps_of(self, channel: str) -> list[Prepared]:
+        """The runs a channel is formed from."""
+        return [self.preps[i] for i in self.runs[channel]]
 
     def ratio(self, params) -> float:
         return float(build_mechanics(self.model.structure, params).ratio)
 
     def measured_full(self, channel: str, params) -> list[np.ndarray]:
         if channel == "torque":
-            return [p.tau for p in self.preps]
+            return [p.tau if p.tau is not None else np.zeros(p.n) for p in self.preps]
         n = self.ratio(params)
         return [p.theta_motor / n - p.theta for p in self.preps]
 
     def reduce(self, x: np.ndarray, channel: str) -> list[np.ndarray]:
-        """Full-rate concatenated samples (axis 0; columns allowed) -> per run decimated, trimmed;
-        for the kinematic channel the per-run mean (encoder zero) removed."""
+        """Full-rate concatenated samples (axis 0; columns allowed) -> per run of the channel decimated,
+        trimmed; for the kinematic channel the per-run mean (encoder zero) removed."""
         out = []
-        for i, p in enumerate(self.preps):
+        for i in self.runs[channel]:
+            p = self.preps[i]
             seg = np.asarray(x[self.bounds[i]:self.bounds[i + 1]])
             d = decimate(seg, p.q)[self.keep[i]]
             if channel == "kinematic":
@@ -324,7 +337,10 @@ class Replay:
         return {"torque": np.asarray(tau_pred), "kinematic": np.asarray(kin_pred)}
 
     def residuals(self, params) -> dict[str, dict]:
-        """Per channel: {'residual': [per run], 'measured': [per run]} (decimated, trimmed)."""
+        """Per channel: {'residual': [per run], 'measured': [per run]} (decimated, trimmed; the
+        channel's runs)."""
+        if not self.runs:
+            return {}
         pred = self.predict_full(params)
         out = {}
         for ch in self.channels():

@@ -13,7 +13,10 @@ the second's noise.) Levenberg-Marquardt with Marquardt's diagonal
 scaling; the Jacobian by forward-mode autodiff (`jax.jacfwd`) through the bristle
 replay and the effects' hooks, so an effect that is linear in its parameters
 (most are, given the motion) converges in one step: the linear least-squares fast
-path is the first Gauss-Newton step.
+path is the first Gauss-Newton step. Runs without a torque channel are fitted on the tracking
+channel (`Fitter`'s fallback): its Jacobian is by forward differences through batched
+closed-loop replays (`tracking.TrackingReplay`), computed with a trial step while the batch has
+room for it.
 
 Model selection: BIC with the effective sample counts,
     score = -(sum_c n_eff,c ln(RSS1_c / RSS0_c) + k ln(sum_c n_eff,c)),
@@ -42,9 +45,12 @@ from .candidates import overrides as template_overrides
 from .candidates import template
 from .channels import Replay, predict_channels
 from .signals import effective_samples, noise_floor
+from .tracking import BATCH_WIDTHS
 
 SIGNIFICANCE = 10.0
 MIN_EXCESS_EXPLAINED = 0.3
+TRACKING_BATCH = BATCH_WIDTHS[0]  # closed-loop replays that cost about one
+PREDICTION_INDEX = {"torque": 0, "kinematic": 1}  # in predict_channels' outputs
 POLAR_START = 1e-9  # u = w at the start of a polar pair (A ~ 1.4e-9: inactive, gradient well defined)
 
 
@@ -191,18 +197,27 @@ class FitState:
 
 
 class Fitter:
-    """Replay + layout machinery for one set of runs and one model with every candidate effect compiled in."""
+    """Replay + layout machinery for one set of runs and one model with every candidate effect compiled in.
 
-    def __init__(self, replay: Replay):
+    The channels fitted are the replay's (torque, kinematic); where the runs allow neither, the tracking
+    channel (`tracking`: a `TrackingReplay`), whose Jacobian is by forward differences through the
+    closed loop."""
+
+    def __init__(self, replay: Replay, tracking=None):
         self.replay = replay
-        self.channels = replay.channels()
+        self.tracking = tracking if not replay.channels() else None
+        self.channels = replay.channels() or (["tracking"] if self.tracking is not None else [])
+
+    def _runs(self, channel: str) -> list:
+        return self.tracking.preps if channel == "tracking" else self.replay.preps_of(channel)
 
     def state(self, params, n_eff: dict | None = None) -> FitState:
-        res = self.replay.residuals(params)
+        res = self.tracking.residuals(params) if self.tracking is not None else None
+        res = {"tracking": res} if res is not None else self.replay.residuals(params)
         rss, n, ne, resid, fe = {}, {}, {}, {}, {}
         for ch in self.channels:
             runs = res[ch]["residual"]
-            fe[ch] = float(sum(ri.size * noise_floor(ri, p.dt * p.q) ** 2 for ri, p in zip(runs, self.replay.preps, strict=True)))
+            fe[ch] = float(sum(ri.size * noise_floor(ri, p.dt * p.q) ** 2 for ri, p in zip(runs, self._runs(ch), strict=True)))
             r = np.concatenate(runs)
             rss[ch] = float(np.sum(r**2))
             n[ch] = int(r.size)
@@ -210,11 +225,18 @@ class Fitter:
             resid[ch] = res[ch]["residual"]
         return FitState(params, rss, n, ne, resid, fe)
 
+    def measured(self, channel: str, params) -> np.ndarray:
+        """The channel's measured samples (decimated, trimmed, its runs concatenated)."""
+        if channel == "tracking":
+            return np.concatenate(self.tracking.reduce(self.tracking.measured()))
+        return np.concatenate(self.replay.reduce(np.concatenate(self.replay.measured_full(channel, params)), channel))
+
     def _weighted(self, pred, jac, params, weights, channels):
         rows, jrows = [], []
-        for k, ch in enumerate(self.channels):
+        for ch in self.replay.channels():
             if ch not in channels:
                 continue
+            k = PREDICTION_INDEX[ch]
             meas = np.concatenate(self.replay.measured_full(ch, params))
             both = np.column_stack([meas - np.asarray(pred[k])] + ([] if jac is None else [-np.asarray(jac[k])]))
             red = np.concatenate(self.replay.reduce(both, ch)) * weights[ch]
@@ -222,24 +244,53 @@ class Fitter:
             jrows.append(red[:, 1:])
         return np.concatenate(rows), (None if jac is None else np.concatenate(jrows))
 
+    def _tracking_evaluator(self, layout, scales, params, weight):
+        """evaluate(x, jac) of the tracking channel, weighted: the prediction and, in the same batch of
+        closed-loop replays, its Jacobian (`TrackingReplay.evaluate`)."""
+        tr = self.tracking
+        keys = [(e.label, c) for e in layout for c in range(e.width)]
+        meas = tr.measured()
+
+        def apply(x):
+            return jax.tree_util.tree_map(np.asarray, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales), params))
+
+        def evaluate(x, jac=True):
+            pred, J = tr.evaluate(apply, x, keys, jacobian=jac)
+            r = np.concatenate(tr.reduce([m - q for m, q in zip(meas, pred, strict=True)])) * weight
+            return r, (None if J is None else -np.concatenate(tr.reduce(J)) * weight)
+
+        return evaluate
+
     def fit(self, params, layout: tuple[Entry, ...], reference: FitState, max_iter: int = 12,
-            active: np.ndarray | None = None, channels: tuple[str, ...] | None = None) -> FitState:
+            active: np.ndarray | None = None, channels: tuple[str, ...] | None = None, progress=None) -> FitState:
         """Levenberg-Marquardt on the layout's entries, channel weights from `reference`
-        (on `channels` only, default all)."""
+        (on `channels` only, default all); `progress` (`steps.Steps`) notes the iterations."""
         channels = tuple(self.channels) if channels is None else channels
+        if not set(channels) & set(self.channels):
+            raise ValueError(f"no channel to fit among {channels} (the runs allow {self.channels or 'none'})")
         weights = {ch: np.sqrt(reference.n_eff[ch] / max(reference.floor_energy[ch], 1e-300)) for ch in self.channels}
         x, scales = read_layout(layout, params)
         act = np.ones(x.size, bool) if active is None else active
         data = self.replay.data
 
-        def evaluate(x):
-            args = (self.replay.model, layout, self.replay.has_motor, jnp.asarray(x), jnp.asarray(scales), params, data)
-            return self._weighted(*_pred_and_jac(*args), params, weights, channels)
+        if self.tracking is not None:
+            evaluate = self._tracking_evaluator(layout, scales, params, weights["tracking"])
+            # A trial's Jacobian comes in the same batch of replays while the batch has room (x.size + 2 sets).
+            with_trial = x.size + 2 <= TRACKING_BATCH
+        else:
+            with_trial = True
+
+            def evaluate(x, jac=True):  # the Jacobian comes with the predictions (one pass, primal shared)
+                args = (self.replay.model, layout, self.replay.has_motor, jnp.asarray(x), jnp.asarray(scales), params,
+                        data)
+                return self._weighted(*_pred_and_jac(*args), params, weights, channels)
 
         r, J = evaluate(x)
         cost = float(r @ r)
         lam = 1e-3
-        for _ in range(max_iter):
+        for it in range(max_iter):
+            if progress is not None:
+                progress.note(f"iteration {it + 1}, cost {cost:.4g}")
             Ja = J[:, act]
             g = Ja.T @ r
             H = Ja.T @ Ja
@@ -254,12 +305,12 @@ class Fitter:
                     continue
                 x_new = x.copy()
                 x_new[act] += step
-                # Most trial steps are accepted: the Jacobian comes with the trial (one pass, primal shared).
-                r_new, J_new = evaluate(x_new)
+                # Most trial steps are accepted: the replay's Jacobian comes with the trial.
+                r_new, J_new = evaluate(x_new, jac=with_trial)
                 cost_new = float(r_new @ r_new)
                 if np.isfinite(cost_new) and cost_new < cost:
                     rel = (cost - cost_new) / max(cost, 1e-300)
-                    x, r, J, cost = x_new, r_new, J_new, cost_new
+                    x, r, J, cost = x_new, r_new, (J_new if J_new is not None else evaluate(x_new)[1]), cost_new
                     lam = max(lam / 10, 1e-9)
                     improved = True
                     break
@@ -308,6 +359,8 @@ def diagnosis_effects(names, t_max) -> dict:
 def parameter_report(state: FitState) -> dict:
     """{'friction.coulomb': {'value', 'std'}, 'mesh_ripple.amplitude': {'value': [...], 'std': [...]}, ...}."""
     layout, x, scales, cov = state.layout, state.x, state.scales, state.cov
+    if not layout:
+        return {}
 
     def leaves(xv):
         p = apply_layout(layout, xv, jnp.asarray(scales), state.params)

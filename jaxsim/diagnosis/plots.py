@@ -67,12 +67,16 @@ def plot_channel(step, channel: str, unit: str, axis: str, path: Path) -> Path:
     return path
 
 
-def plot_steps(steps, path: Path) -> Path:
-    """Each channel's residual at each step of the loop (nominal -> refit -> + effect ...)."""
+def plot_steps(steps, path: Path, title: str | None = None) -> Path:
+    """Each channel's residual at each step of the loop (nominal -> refit -> + effect ...), left; right,
+    its rms at each step against the noise floor: log axis in the channel's unit, each bar rising from
+    (or falling to) that step's noise floor, the floor drawn as a line, the ratio written on the bar."""
     plt = _plt()
-    channels = list(steps[0].stats)
-    fig, ax = plt.subplots(len(channels), 2, figsize=(14, 3.2 * len(channels)), squeeze=False)
+    channels = list(dict.fromkeys(ch for st in steps for ch in st.stats))
+    fig, ax = plt.subplots(len(channels), 2, figsize=(14, 3.4 * len(channels) + 0.8), squeeze=False,
+                           gridspec_kw={"width_ratios": [2.2, 1]})
     for i, ch in enumerate(channels):
+        unit = next(st.stats[ch].unit for st in steps if ch in st.stats)
         for k, st in enumerate(steps):
             if ch not in st.samples:
                 continue
@@ -81,20 +85,34 @@ def plot_steps(steps, path: Path) -> Path:
                 ax[i, 0].plot(offset + s.t - s.t[0], s.residual, lw=0.5, color=f"C{k}",
                               label=st.label if s is st.samples[ch][0] else None)
                 offset += s.t[-1] - s.t[0] + 1.0
-        labels = [st.label for st in steps if ch in st.stats]
-        rms = [st.stats[ch].rms for st in steps if ch in st.stats]
-        floor = [st.stats[ch].noise_floor for st in steps if ch in st.stats]
-        ax[i, 1].bar(labels, rms, color=[f"C{k}" for k in range(len(labels))])
-        ax[i, 1].plot(labels, floor, "k--", label="noise floor")
-        ax[i, 1].set_yscale("log")
-        unit = steps[-1].stats[ch].unit
+        shown = [(k, st) for k, st in enumerate(steps) if ch in st.stats]
+        x = np.arange(len(shown))
+        rms = np.array([st.stats[ch].rms for _, st in shown])
+        floor = np.array([st.stats[ch].noise_floor for _, st in shown])
+        b = ax[i, 1]
+        # Bars from the floor (the meaningful baseline: what no model could explain) to the rms.
+        b.bar(x, rms - floor, bottom=floor, width=0.6, color=[f"C{k}" for k, _ in shown], alpha=0.85)
+        for j in range(len(shown)):
+            b.hlines(floor[j], x[j] - 0.4, x[j] + 0.4, colors="k", linestyles="--", lw=1.2,
+                     label="noise floor" if j == 0 else None)
+            b.annotate(f"{rms[j] / floor[j]:#.3g}x floor" if floor[j] > 0 else "", (x[j], max(rms[j], floor[j])),
+                       textcoords="offset points", xytext=(0, 3), ha="center", fontsize=8)
+        b.set_yscale("log")
+        lo, hi = min(rms.min(), floor.min()), max(rms.max(), floor.max())
+        b.set_ylim(lo / 2, hi * 3)
+        b.set_xticks(x, [st.label for _, st in shown], fontsize=8)
+        b.set_ylabel(f"{ch} rms [{unit}]")
+        b.set_title(f"{ch}: rms at each step against the noise floor", fontsize=10)
         ax[i, 0].set_ylabel(f"{ch} residual [{unit}]")
         ax[i, 0].set_xlabel("time, runs end to end [s]")
-        ax[i, 1].set_ylabel(f"rms [{unit}]")
+        ax[i, 0].set_title(f"{ch}: residual (measured - predicted) at each step", fontsize=10)
         ax[i, 0].legend(fontsize=7)
-        ax[i, 1].legend(fontsize=7)
+        b.legend(fontsize=7, loc="upper right")
         for a_ in ax[i]:
             a_.grid(alpha=0.3)
+    labels = " -> ".join(st.label for st in steps)
+    fig.suptitle((title + "\n" if title else "") + f"residual per channel at each step of the fit ({labels})",
+                 fontsize=11)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)

@@ -1,4 +1,4 @@
-"""The loop of issue 5 as library calls: compare, diagnose, fit.
+"""The loop as library calls: compare, diagnose, fit.
 
     from jaxsim.diagnosis import Analysis
     a = Analysis(load_config("test_stand"), [read_run("run.csv")])
@@ -8,6 +8,15 @@
 
 One `Analysis` compiles one model with every candidate effect in it (at values that
 leave the plant unchanged), so every step of the loop reuses one compilation.
+
+Every input the measurement format allows is taken: each channel is formed from the runs
+whose columns allow it (`jaxsim.diagnosis.plan`), and the reports say in `skipped` which
+channels were left out of which runs and why. The base refit (friction, inertia) needs the
+torque channel and is skipped, with its reason, without one; candidates are then scored and
+effects fitted on the tracking channel (closed-loop replays: minutes, not seconds). Runs that
+allow no channel at all are refused by `diagnose` and `fit` (`ChannelError`).
+
+The long methods take `progress` (`jaxsim.diagnosis.steps.Steps`) and name their steps on it.
 """
 
 from __future__ import annotations
@@ -17,7 +26,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from jaxsim.config import SCHEMA, Config
+from jaxsim.config import LINEAR_EFFECT_UNITS, SCHEMA, Config
 from jaxsim.effects import REGISTRY
 from jaxsim.mechanics import Structure
 from jaxsim.model import EffectError, make_model
@@ -35,8 +44,10 @@ from .fitting import (
     effect_layout,
     parameter_report,
 )
-from .signals import decimate, prepare
-from .tracking import replay_tracking
+from .plan import ChannelError, plan_channels, prepared_columns
+from .signals import prepare
+from .steps import NO_PROGRESS
+from .tracking import TrackingReplay
 from .views import ChannelSamples, channel_views, worst_segments
 
 MAX_MISSING = 4  # effects named at most (forward selection rounds)
@@ -65,67 +76,99 @@ class Analysis:
         self.present = list(config.effects)
         self.candidates = [n for n in candidate_effects(config, structure) if n not in self.present]
         self.preps = [prepare(r, n) for r, n in zip(runs, self.names, strict=True)]
+        self.plan = plan_channels([prepared_columns(p) for p in self.preps], self.names, config.name,
+                                  structure.has_transmission, tracking)
         t_max = max(float(p.t[-1] - p.t[0]) for p in self.preps)
         model, params = make_model(config, effects=diagnosis_effects(self.candidates, t_max), noise=False)
         self.model, self.nominal = model, _to_numpy(params)
-        self.replay = Replay(model, self.preps, self.nominal)
-        self.fitter = Fitter(self.replay)
-        self.with_tracking = tracking and self.replay.has_tracking
+        self.replay = Replay(model, self.preps, self.nominal, self.plan.runs)
+        runs_tracking = self.plan.runs.get("tracking", [])
+        self.tracking = TrackingReplay(model, self.preps, runs_tracking, self.replay.keep) if runs_tracking else None
+        self.fitter = Fitter(self.replay, self.tracking)
+        self.with_tracking = self.tracking is not None
         self.resampled = [p.name for p in self.preps if p.resampled]
 
     # -- channels ----------------------------------------------------------------------------
     def channels(self) -> list[str]:
         return self.replay.channels() + (["tracking"] if self.with_tracking else [])
 
+    @property
+    def skipped(self) -> dict[str, str]:
+        """Channel -> why it is left out of some or all runs."""
+        return dict(self.plan.skipped)
+
+    def _run_indices(self, channel: str) -> list[int]:
+        return self.tracking.indices if channel == "tracking" else self.replay.runs[channel]
+
     def _samples(self, channel, residuals) -> list[ChannelSamples]:
         ts = self.replay.decimated_time()
         th = self.replay.decimated("theta_f")
         vs = self.replay.decimated("v")
-        return [ChannelSamples(p.name, channel, ts[i], th[i], vs[i], residuals[i], p.dt * p.q)
-                for i, p in enumerate(self.preps)]
+        return [ChannelSamples(self.preps[i].name, channel, ts[i], th[i], vs[i], r, self.preps[i].dt * self.preps[i].q)
+                for i, r in zip(self._run_indices(channel), residuals, strict=True)]
 
-    def tracking_residuals(self, params) -> tuple[list, list]:
-        res, meas = [], []
-        for i, p in enumerate(self.preps):
-            pred = replay_tracking(self.model, params, p.t, p.theta_ref)
-            measured = p.theta_ref - p.theta
-            keep = self.replay.keep[i]
-            res.append(decimate(measured - pred, p.q)[keep])
-            meas.append(decimate(measured, p.q)[keep])
-        return res, meas
+    def tracking_residuals(self, params, each_run=None) -> tuple[list, list]:
+        d = self.tracking.residuals(params, each_run)
+        return d["residual"], d["measured"]
 
-    def step(self, label: str, params, tracking: bool | None = None) -> Step:
-        res = self.replay.residuals(params)
+    def step(self, label: str, params, tracking: bool | None = None, progress=None) -> Step:
+        progress = progress or NO_PROGRESS
+        track = self.with_tracking if tracking is None else (tracking and self.with_tracking)
+        progress.expect(bool(self.replay.channels()) + (len(self.tracking.preps) if track else 0))
         stats, samples = {}, {}
-        dts = [p.dt * p.q for p in self.preps]
-        for ch, d in res.items():
-            stats[ch] = channel_stats(ch, self.axis, d["residual"], d["measured"], dts)
-            samples[ch] = self._samples(ch, d["residual"])
-        if self.with_tracking if tracking is None else (tracking and self.with_tracking):
-            r, m = self.tracking_residuals(params)
+        if self.replay.channels():
+            progress(f"{label}: replay ({', '.join(self.replay.channels())})")
+            res = self.replay.residuals(params)
+            for ch, d in res.items():
+                dts = [p.dt * p.q for p in self.replay.preps_of(ch)]
+                stats[ch] = channel_stats(ch, self.axis, d["residual"], d["measured"], dts)
+                samples[ch] = self._samples(ch, d["residual"])
+        if track:
+            r, m = self.tracking_residuals(
+                params, lambda i, n: progress(f"{label}: tracking replay (closed loop), run {i}/{n}"))
+            dts = [p.dt * p.q for p in self.tracking.preps]
             stats["tracking"] = channel_stats("tracking", self.axis, r, m, dts)
             samples["tracking"] = self._samples("tracking", r)
         return Step(label, params, stats, samples)
 
+    def require_fit_channels(self) -> None:
+        """Raise ChannelError when the runs allow no channel to fit (diagnose, fit)."""
+        if not self.fitter.channels:
+            raise ChannelError(self.plan.missing())
+
     # -- compare -----------------------------------------------------------------------------
-    def compare(self) -> tuple[dict, Step]:
-        st = self.step("nominal", self.nominal)
+    def compare(self, progress=None) -> tuple[dict, Step]:
+        st = self.step("nominal", self.nominal, progress=progress)
         return self.report(st), st
 
     def report(self, st: Step) -> dict:
         all_samples = [s for ch in st.samples for s in st.samples[ch]]
         return {"config": self.config.name, "runs": self.names,
                 "channels": {ch: s.as_dict() for ch, s in st.stats.items()},
+                "skipped": self.skipped,
                 "worst_segments": worst_segments(all_samples)}
 
     def views(self, st: Step) -> dict:
         return {ch: channel_views(st.samples[ch], self.axis) for ch in st.samples}
 
     # -- fitting helpers -----------------------------------------------------------------------
-    def _base_fit(self) -> tuple[FitState, FitState]:
+    def base_skipped(self) -> str | None:
+        """Why the base refit is skipped (None: it is not)."""
+        if "torque" in self.fitter.channels:
+            return None
+        why = self.plan.skipped.get("torque", "no torque channel")
+        return f"no torque channel ({why}): friction and load inertia are refitted on the torque channel only"
+
+    def _base_fit(self, progress=NO_PROGRESS) -> tuple[FitState, FitState]:
+        """(state at the nominal parameters, after the base refit); without a torque channel the
+        base is not refitted (`base_skipped`) and both are the nominal state."""
+        progress("base refit (friction, load inertia)" if self.base_skipped() is None else "nominal state")
         s0 = self.fitter.state(self.nominal)
+        if self.base_skipped() is not None:
+            sb = dataclasses.replace(s0, x=np.zeros(0), cov=np.zeros((0, 0)), layout=(), scales=np.zeros(0))
+            return s0, sb
         layout = base_layout(self.model, self.nominal, self.fitter.channels)
-        sb = self.fitter.fit(self.nominal, layout, reference=s0, channels=("torque",))
+        sb = self.fitter.fit(self.nominal, layout, reference=s0, channels=("torque",), progress=progress)
         sb.params = self._physical(sb.params)
         return s0, sb
 
@@ -153,23 +196,30 @@ class Analysis:
         return [e.label for e in layout if e.group == "base"]
 
     # -- diagnose ----------------------------------------------------------------------------
-    def diagnose(self) -> dict:
-        s0, sb = self._base_fit()
+    def diagnose(self, progress=None) -> dict:
+        progress = progress or NO_PROGRESS
+        self.require_fit_channels()
+        progress.expect(1)
+        s0, sb = self._base_fit(progress)
         base_labels = self._base_labels(sb.layout)
         base_report = parameter_report(sb)
-        current = self.fitter.state(sb.params)  # n_eff of the refitted residual
+        current = self.fitter.state(sb.params) if sb.layout else s0  # n_eff of the refitted residual
         layout_base = sb.layout
         selected: list[str] = []
         scored: dict[str, dict] = {}
         remaining = list(self.candidates)
-        for _ in range(MAX_MISSING):
+        scoring = self.fitter.channels
+        for round_ in range(1, MAX_MISSING + 1):
             floors = self._floor_energy(current)
             round_scores = {}
+            layouts = {name: effect_layout(name, current.params) for name in remaining}
+            progress.expect(sum(1 for lay in layouts.values() if lay))
             for name in remaining:
-                lay = effect_layout(name, current.params)
+                lay = layouts[name]
                 if not lay:
                     continue
-                st = self.fitter.fit(current.params, lay, reference=current, max_iter=6)
+                progress(f"round {round_}: {name} ({', '.join(scoring)})")
+                st = self.fitter.fit(current.params, lay, reference=current, max_iter=6, progress=progress)
                 k = int(st.x.size)
                 score = bic_score(current, st, k)
                 explained = {ch: 1.0 - st.rss[ch] / current.rss[ch] if current.rss[ch] > 0 else 0.0
@@ -194,21 +244,34 @@ class Analysis:
             selected.append(best["effect"])
             remaining.remove(best["effect"])
             # The named effects join the model; base and named effects refitted together.
+            progress.expect(1)
+            progress(f"refit with {', '.join(selected)}")
             layout = layout_base + sum((effect_layout(n, current.params) for n in selected), ())
-            joint = self.fitter.fit(current.params, layout, reference=current, max_iter=10)
+            joint = self.fitter.fit(current.params, layout, reference=current, max_iter=10, progress=progress)
             current = self.fitter.state(self._physical(joint.params))
         candidates = sorted(scored.values(), key=lambda e: (not e["significant"],
                                                             selected.index(e["effect"]) if e["significant"] else 0,
                                                             -e["score"]))
-        st_base = self.step("refit", sb.params, tracking=False)
-        st_named = self.step("+ " + ", ".join(selected), current.params, tracking=False) if selected else st_base
+        track = "tracking" in scoring
+        st_base = self.step("refit" if sb.layout else "nominal", sb.params, tracking=track, progress=progress)
+        st_named = self.step("+ " + ", ".join(selected), current.params, tracking=track, progress=progress) \
+            if selected else st_base
+        skipped = self.skipped
+        if "tracking" in self.plan.runs and not track:
+            skipped["tracking"] = ("not scored: candidates are scored on the " + " and ".join(scoring)
+                                   + " channel" + ("s" if len(scoring) > 1 else "")
+                                   + " (the tracking channel, a closed-loop replay per fit, is shown by compare and fit)")
+        base_skip = self.base_skipped()
         return {
             "config": self.config.name,
             "runs": self.names,
-            "base_fit": {"params": {k: base_report[k] for k in base_report if k in base_labels},
-                         "before": {ch: self._rms_rel(s0, ch) for ch in s0.rss},
-                         "after": {ch: st_base.stats[ch].as_dict() for ch in st_base.stats}},
+            "base_fit": {"params": self._with_units({k: base_report[k] for k in base_report if k in base_labels}),
+                         "before": {ch: self._rms_rel(s0, ch) for ch in s0.rss} if base_skip is None else {},
+                         "after": {ch: st_base.stats[ch].as_dict() for ch in st_base.stats} if base_skip is None else {},
+                         **({"skipped": base_skip} if base_skip else {})},
             "channels": {ch: s.as_dict() for ch, s in st_base.stats.items()},
+            "skipped": skipped,
+            "scored_on": list(scoring),
             "candidates": candidates,
             "missing": selected,
             # The channels once the named effects are fitted with the base (the last selection round).
@@ -220,12 +283,13 @@ class Analysis:
         return st.floor_energy
 
     def _rms_rel(self, st: FitState, ch: str) -> dict:
-        meas = np.concatenate(self.replay.reduce(np.concatenate(self.replay.measured_full(ch, st.params)), ch))
+        meas = self.fitter.measured(ch, st.params)
         return {"rms": float(np.sqrt(st.rss[ch] / st.n[ch])), "relative_error": float(np.sqrt(st.rss[ch]) / np.linalg.norm(meas))}
 
     # -- fit ---------------------------------------------------------------------------------
-    def fit(self, add: list[str], only: dict[str, tuple[str, ...]] | None = None) -> tuple[dict, list[Step], FitState]:
-        """Base refit, then each effect of `add` joins (`only[name]`: fit only those parameters)."""
+    def check_fit(self, add: list[str], only: dict[str, tuple[str, ...]] | None = None) -> None:
+        """Refuse what `fit(add, only)` cannot do (unknown effects or keys, no channel, nothing to fit)
+        before any work is done."""
         only = only or {}
         for name in add:
             if name not in REGISTRY:
@@ -237,19 +301,35 @@ class Analysis:
             unknown = set(only.get(name, ())) - set(REGISTRY[name].parameters)
             if unknown:
                 raise EffectError(f"effect '{name}' has no parameter '{sorted(unknown)[0]}'")
-        steps = [self.step("nominal", self.nominal)]
-        s0, sb = self._base_fit()
-        steps.append(self.step("refit", sb.params))
+        self.require_fit_channels()
+        if not add and self.base_skipped() is not None:
+            raise ChannelError(f"nothing to fit: {self.base_skipped()}; give --add EFFECT to fit effects on the "
+                               f"{' and '.join(self.fitter.channels)} channel, or runs with tau_motor")
+
+    def fit(self, add: list[str], only: dict[str, tuple[str, ...]] | None = None,
+            progress=None) -> tuple[dict, list[Step], FitState]:
+        """Base refit, then each effect of `add` joins (`only[name]`: fit only those parameters)."""
+        progress = progress or NO_PROGRESS
+        only = only or {}
+        self.check_fit(add, only)
+        steps = [self.step("nominal", self.nominal, progress=progress)]
+        progress.expect(1)
+        s0, sb = self._base_fit(progress)
+        base_skip = self.base_skipped()
+        if base_skip is None:
+            steps.append(self.step("refit", sb.params, progress=progress))
         current, layout = sb, sb.layout
-        reference = self.fitter.state(sb.params)
+        reference = self.fitter.state(sb.params) if sb.layout else s0
         for name in add:
             entries = effect_layout(name, current.params)
             if name in only:
                 entries = tuple(e for e in entries if e.path[2] in only[name])
             layout = layout + entries
-            current = self.fitter.fit(current.params, layout, reference=reference, max_iter=20)
+            progress.expect(1)
+            progress(f"fit + {name} ({', '.join(self.fitter.channels)})")
+            current = self.fitter.fit(current.params, layout, reference=reference, max_iter=20, progress=progress)
             current.params = self._physical(current.params)
-            steps.append(self.step(f"+ {name}", current.params))
+            steps.append(self.step(f"+ {name}", current.params, progress=progress))
         before, after = steps[0], steps[-1]
         result = {
             "config": self.config.name,
@@ -259,7 +339,26 @@ class Analysis:
             "after": {ch: {"rms": s.rms, "relative_error": s.relative_error} for ch, s in after.stats.items()},
             "noise_floor": {ch: s.noise_floor for ch, s in after.stats.items()},
             "units": {ch: channel_unit(ch, self.axis) for ch in after.stats},
-            "params": parameter_report(current),
+            "params": self._with_units(parameter_report(current)),
+            "skipped": self.skipped,
+            "fitted_on": list(self.fitter.channels),
+            **({"base_fit_skipped": base_skip} if base_skip else {}),
             "steps": [{"label": s.label, "channels": {ch: st.as_dict() for ch, st in s.stats.items()}} for s in steps],
         }
         return result, steps, current
+
+    def _with_units(self, report: dict) -> dict:
+        """parameter_report entries with their unit on this configuration's axis."""
+        return {label: {**entry, "unit": parameter_unit(label, self.axis)} for label, entry in report.items()}
+
+
+def parameter_unit(label: str, axis: str) -> str:
+    """Unit of 'section.key' (configuration) or 'effect.key' (registered effect) on a rotary or linear axis."""
+    head, _, key = label.partition(".")
+    if head in SCHEMA and key in SCHEMA[head]:
+        spec = SCHEMA[head][key]
+        return spec.linear_unit if axis == "linear" else spec.rotary_unit
+    if head in REGISTRY and key in REGISTRY[head].parameters:
+        unit = REGISTRY[head].parameters[key].unit
+        return LINEAR_EFFECT_UNITS.get(unit, unit) if axis == "linear" else unit
+    return ""

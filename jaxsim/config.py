@@ -198,8 +198,8 @@ def load_config(name_or_path: str | Path) -> Config:
     if not path.is_file():
         what = "is a directory, not a configuration" if path.is_dir() else "no such configuration"
         raise ConfigError(
-            f"{text_path}: {what}; shipped ones are {', '.join(list_configs())}, "
-            "or give the path of a TOML file")
+            f"{text_path}: {what}{_did_you_mean(text_path, list_configs())} (shipped: {', '.join(list_configs())}, "
+            "see derot config list; or give the path of a TOML file)")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -207,6 +207,14 @@ def load_config(name_or_path: str | Path) -> Config:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     return parse_config(text, str(path))
+
+
+def _did_you_mean(word: str, known) -> str:
+    """"; did you mean 'X'?" for the closest of `known` to a mistyped `word`, else ""."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(k) for k in known], 1)
+    return f"; did you mean '{close[0]}'?" if close else ""
 
 
 def _is_number(x: Any) -> bool:
@@ -246,7 +254,8 @@ def parse_config(text: str, origin: str) -> Config:
             raise ConfigError(f"{origin}: '{key}' must be a table [{key}] of {{ value, unit, source }} entries")
     unknown_top = [k for k, v in raw.items() if not isinstance(v, dict) and k not in TOP_LEVEL]
     if unknown_top:
-        raise ConfigError(f"{origin}: unknown top-level key '{unknown_top[0]}' (allowed: {sorted(TOP_LEVEL)})")
+        raise ConfigError(f"{origin}: unknown top-level key '{unknown_top[0]}'"
+                          f"{_did_you_mean(unknown_top[0], TOP_LEVEL)} (allowed: {', '.join(sorted(TOP_LEVEL))})")
     for key in TOP_LEVEL:
         if key in raw and not isinstance(raw[key], str):
             raise ConfigError(f"{origin}: top-level '{key}' must be a string, got {raw[key]!r}")
@@ -259,13 +268,15 @@ def parse_config(text: str, origin: str) -> Config:
         if not isinstance(table, dict):
             continue
         if section not in SCHEMA:
-            raise ConfigError(f"{origin}: unknown section [{section}] (known: {', '.join(SCHEMA)})")
+            raise ConfigError(f"{origin}: unknown section [{section}]{_did_you_mean(section, SCHEMA)} "
+                              f"(known: {', '.join(SCHEMA)}; effects go in [effects.NAME])")
         entries = {}
         for key, item in table.items():
             where = f"{origin}: {section}.{key}"
             if key not in SCHEMA[section]:
                 raise ConfigError(
-                    f"{where}: unknown key (known in [{section}]: {', '.join(SCHEMA[section])})")
+                    f"{where}: unknown key{_did_you_mean(key, SCHEMA[section])} "
+                    f"(known in [{section}]: {', '.join(SCHEMA[section])})")
             spec = SCHEMA[section][key]
             if not isinstance(item, dict) or set(item) - {"value", "unit", "source"}:
                 raise ConfigError(f"{where}: expected {{ value = ..., unit = \"...\", source = \"...\" }}")
@@ -290,7 +301,9 @@ def parse_config(text: str, origin: str) -> Config:
         sections[section] = entries
     for section in SCHEMA:
         if section not in OPTIONAL_SECTIONS and section not in sections:
-            raise ConfigError(f"{origin}: missing section [{section}]")
+            raise ConfigError(f"{origin}: missing section [{section}] (a configuration has "
+                              f"[{'], ['.join(s for s in SCHEMA if s not in OPTIONAL_SECTIONS)}]; "
+                              "see derot config show test_stand)")
     if "cold_structure" in sections and "support" not in sections:
         raise ConfigError(f"{origin}: [cold_structure] needs a [support] section")
     fr = sections["friction"]
@@ -303,14 +316,17 @@ def parse_config(text: str, origin: str) -> Config:
 
 def _parse_effects(raw_effects: Any, origin: str, axis: str, sections: dict) -> dict[str, dict[str, EffectEntry]]:
     """The [effects.NAME] tables: known effects and parameters, numbers (or lists) with unit and source."""
-    from .effects import REGISTRY
-
     if not isinstance(raw_effects, dict):
         raise ConfigError(f"{origin}: 'effects' must be tables [effects.NAME]")
+    if not raw_effects:
+        return {}  # no effects: the registry (whose modules import JAX) is not needed
+    from .effects import REGISTRY
+
     out: dict[str, dict[str, EffectEntry]] = {}
     for name, table in raw_effects.items():
         if name not in REGISTRY:
-            raise ConfigError(f"{origin}: [effects.{name}]: unknown effect (registered: {', '.join(sorted(REGISTRY))})")
+            raise ConfigError(f"{origin}: [effects.{name}]: unknown effect{_did_you_mean(name, REGISTRY)} "
+                              f"(registered: {', '.join(sorted(REGISTRY))})")
         if not isinstance(table, dict):
             raise ConfigError(f"{origin}: [effects.{name}] must be a table of {{ value, unit, source }} entries")
         effect = REGISTRY[name]
@@ -318,7 +334,8 @@ def _parse_effects(raw_effects: Any, origin: str, axis: str, sections: dict) -> 
         for key, item in table.items():
             where = f"{origin}: effects.{name}.{key}"
             if key not in effect.parameters:
-                raise ConfigError(f"{where}: unknown parameter (known: {', '.join(effect.parameters)})")
+                raise ConfigError(f"{where}: unknown parameter{_did_you_mean(key, effect.parameters)} "
+                                  f"(known: {', '.join(effect.parameters)})")
             if not isinstance(item, dict) or set(item) != {"value", "unit", "source"}:
                 raise ConfigError(f"{where}: expected {{ value = ..., unit = \"...\", source = \"...\" }}")
             value = item["value"]

@@ -123,18 +123,22 @@ def read_run(path: str | Path) -> Run:
     """Load RUN.csv (+ RUN.json); raise `MeasurementError` naming file, line and column on bad input."""
     path = Path(path)
     if not path.exists():
-        raise MeasurementError(f"{path}: no such file")
+        raise MeasurementError(f"{path}: no such file (give the path of a RUN.csv)")
+    if path.is_dir():
+        raise MeasurementError(f"{path}: is a directory; give the run files in it (e.g. {path / '*.csv'})")
     sidecar = _sidecar(path)
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise MeasurementError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+        raise MeasurementError(f"{path}: not UTF-8 text (byte {exc.start}); a run is a CSV text file") from None
+    except OSError as exc:
+        raise MeasurementError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     lines = text.splitlines()
     i = 0
     while i < len(lines) and (lines[i].startswith("#") or not lines[i].strip()):
         i += 1
     if i == len(lines):
-        raise MeasurementError(f"{path}: empty file (no header row)")
+        raise MeasurementError(f"{path}: empty file (no header row; a run starts with a header such as t,theta,tau_motor)")
     header_line = i + 1
     names = [c.strip() for c in lines[i].split(",")]
     seen = {}
@@ -146,7 +150,8 @@ def read_run(path: str | Path) -> Run:
         seen[name] = col
     for name in REQUIRED:
         if name not in seen:
-            raise MeasurementError(f"{path}:{header_line}: missing required column '{name}' (header: {', '.join(names)})")
+            raise MeasurementError(f"{path}:{header_line}: missing required column '{name}' (header: {', '.join(names)}; "
+                                   f"a run needs {' and '.join(REQUIRED)}, shared/spec/measurement-format.md)")
     rows = []
     for j in range(i + 1, len(lines)):
         line = lines[j]
@@ -178,7 +183,7 @@ def read_run(path: str | Path) -> Run:
     if (steps <= 0).any():
         k = int(np.nonzero(steps <= 0)[0][0]) + 1
         raise MeasurementError(f"{path}:{line_of[k]}:{seen['t']}: time not strictly increasing "
-                               f"(t = {t[k]!r} after {t[k - 1]!r})")
+                               f"(t = {float(t[k])!r} after {float(t[k - 1])!r}; sort the rows, drop repeated samples)")
     units = sidecar.get("units", {})
     axis = sidecar.get("axis", "rotary")
     expected = UNITS_LINEAR if axis == "linear" else UNITS_ROTARY

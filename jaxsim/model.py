@@ -92,7 +92,8 @@ def parse_effect_spec(spec: str) -> tuple[str, dict]:
         for item in _SPLIT.split(rest):
             key, eq, value = item.partition("=")
             if not eq:
-                raise EffectError(f"--effect {spec}: expected key=value, got '{item}'")
+                raise EffectError(f"--effect {spec}: expected key=value, got '{item}' "
+                                  f"(e.g. --effect {name}:{item.strip() or 'key'}=1.0; a list as key=[a b c])")
             value = value.strip()
             try:
                 if value.startswith("["):
@@ -101,5 +102,6 @@ def parse_effect_spec(spec: str) -> tuple[str, dict]:
                 else:
                     overrides[key.strip()] = float(value)
             except ValueError:
-                raise EffectError(f"--effect {spec}: '{key.strip()}' has a non-numeric value '{value}'") from None
+                raise EffectError(f"--effect {spec}: '{key.strip()}' has a non-numeric value '{value}' "
+                                  f"(give a number, or a list as {key.strip()}=[a b c])") from None
     return name, overrides

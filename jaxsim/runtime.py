@@ -9,7 +9,9 @@ changes it is, explicitly:
   computes with jaxsim before building a model (the trajectory and profile functions, say)
   calls `jaxsim.enable_x64()` first, or gets float32 arrays from float64 inputs.
 - `apply(n_devices)`: what the `derot` command does once, after parsing its arguments and
-  before any command code runs: float64 on, and XLA_FLAGS set to `xla_flags(n_devices)`.
+  before any command code runs: float64 on (JAX_ENABLE_X64=1 when JAX is not imported yet, so
+  that a command which refuses its input never pays for JAX's import), and XLA_FLAGS set to
+  `xla_flags(n_devices)`.
 
 XLA reads XLA_FLAGS once, when JAX starts its backend (the first computation or device
 query), so `apply` must run before that. Called later (cli.main from a test or a script
@@ -105,5 +107,8 @@ def apply(n_devices: int | None = None) -> tuple[bool, str]:
         else:
             os.environ["XLA_FLAGS"] = wanted
             applied, message = True, f"set XLA_FLAGS={wanted}"
-    enable_x64()
+    if "jax" in sys.modules:
+        enable_x64()
+    else:  # JAX reads JAX_ENABLE_X64 when imported: a command that refuses its input first never imports it
+        os.environ["JAX_ENABLE_X64"] = "1"
     return applied, message

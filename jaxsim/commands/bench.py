@@ -34,6 +34,7 @@ Examples:
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 from jaxsim.commands import positive_int
@@ -111,10 +112,10 @@ def run(args) -> int:
 
     dtypes = _choices(args.dtypes, DTYPES, "dtypes")
     impls = _choices(args.impls, IMPLS, "impls")
-    if args.seconds <= 0:
-        raise UserError("--seconds must be > 0")
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise UserError(f"--seconds must be a number of seconds > 0, got {args.seconds:g}")
     if args.error_batch < 0:
-        raise UserError("--error-batch must be >= 0")
+        raise UserError(f"--error-batch must be >= 0 (0: skip the float32 error run), got {args.error_batch}")
     # derot's main applied the flags already (and warned if it could not); again, for the message
     _, message = runtime.apply(host_devices(args))
     from jaxsim.bench import format_report, run_bench

@@ -134,6 +134,7 @@ def execute(args):
             spec = load_spec(args.campaign)
         spec = with_overrides(spec, config=args.config, n=args.n, seed=args.seed, chunk_size=args.chunk_size)
         out = out or Path(args.out or Path("out") / spec.name)
+        _check_out(out, bool(args.resume))
         result = run_campaign(spec, out, resume=bool(args.resume), quiet=args.quiet, log=log, workers=args.workers,
                               scheduler=args.scheduler)
         complete = bool(args.resume) and result.computed_chunks == 0
@@ -150,6 +151,19 @@ def execute(args):
         if out is not None:
             raise Interrupted(f"finished chunks are kept: derot campaign --resume {out}") from None
         raise
+
+
+def _check_out(out, resume: bool) -> None:
+    """Before any work: a new campaign goes into a new or empty directory (one holding a campaign is
+    refused by the driver, with the hint to resume it); a file in the way is refused."""
+    from jaxsim.campaign.layout import MANIFEST
+    from jaxsim.cli import UserError, check_output_dir
+
+    option = "--resume" if resume else "--out"
+    check_output_dir(out, option)
+    if not resume and out.is_dir() and not (out / MANIFEST).exists() and any(out.iterdir()):
+        raise UserError(f"{option} {out}: exists and is not empty (and holds no campaign); choose a new or empty "
+                        "directory")
 
 
 def _pictures(result, out, spec, traces: int, log) -> None:

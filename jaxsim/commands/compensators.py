@@ -73,9 +73,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..cli import UserError
+    from ..cli import UserError, check_output_dir
     from ..rl.compare import public, run_comparison, shipped_models, write_outputs
 
+    if args.out is not None:
+        check_output_dir(args.out, "--out")  # before the simulations, not after them
     models = [str(m) for m in shipped_models()] if args.models is None else args.models
     try:
         result = run_comparison(models, args.n, args.pre_roll, args.exposure, args.scenario_seed, args.lanes,

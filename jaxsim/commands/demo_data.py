@@ -25,30 +25,42 @@ def add_arguments(p):
                    help="scenario to write (repeatable): none, pair or an effect name; default: all")
     p.add_argument("--effect", action="append", default=[], metavar="NAME[:key=value,...]",
                    help="hide these effects instead (repeatable), written as scenario 'custom'")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    from .simulate import seed
+
+    p.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise (default 0)")
 
 
 def run(args) -> int:
-    from pathlib import Path
+    from jaxsim.cli import UserError, check_output_dir
 
-    from jaxsim.cli import UserError
+    outdir = check_output_dir(args.outdir, "OUTDIR")
+    if args.effect and args.scenario:
+        raise UserError("--scenario and --effect exclude each other: --effect writes its own scenario 'custom'")
+    from jaxsim.config import load_config
     from jaxsim.diagnosis.demo import scenarios, write_scenario
-    from jaxsim.model import parse_effect_spec
+    from jaxsim.mechanics import Structure
+
+    from .simulate import parse_effect_options
 
     available = scenarios()
     if args.effect:
-        hidden = {}
-        for spec in args.effect:
-            name, ov = parse_effect_spec(spec)
-            hidden[name] = ov
-        todo = {"custom": hidden}
+        config = load_config("test_stand")  # the configuration write_scenario simulates
+        structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))
+        todo = {"custom": parse_effect_options(args.effect, structure)}
     else:
         names = args.scenario or list(available)
         unknown = [n for n in names if n not in available]
         if unknown:
-            raise UserError(f"unknown scenario '{unknown[0]}' (known: {', '.join(available)})")
+            import difflib
+
+            close = difflib.get_close_matches(unknown[0], available, 1)
+            raise UserError(f"--scenario {unknown[0]}: unknown scenario"
+                            + (f"; did you mean '{close[0]}'?" if close else "")
+                            + f" (known: {', '.join(available)})")
         todo = {n: available[n] for n in names}
+    for name in todo:
+        check_output_dir(outdir / name, "OUTDIR")
     for name, hidden in todo.items():
-        write_scenario(Path(args.outdir) / name, hidden, seed=args.seed)
-        print(f"wrote {Path(args.outdir) / name} (hidden: {', '.join(hidden) or 'nothing'})")
+        write_scenario(outdir / name, hidden, seed=args.seed)
+        print(f"wrote {outdir / name} (hidden: {', '.join(hidden) or 'nothing'})")
     return 0

@@ -25,11 +25,22 @@ def add_run_arguments(p):
 
 def load(args):
     """(config, runs, names) from the arguments; every run is read (and refused) before anything is done."""
-    from jaxsim.cli import UserError
+    from jaxsim.cli import UserError, check_output_dir, check_output_file
     from jaxsim.config import load_config
     from jaxsim.measurement import read_run
 
+    # outputs first: nothing is computed for an output that must fail
+    if getattr(args, "out", None):
+        check_output_file(args.out, "--out", suffix=".toml")
+    if getattr(args, "plot", None):
+        check_output_file(args.plot, "--plot", suffix=".png")
+    if getattr(args, "plots", None):
+        check_output_dir(args.plots, "--plots")
+    from jaxsim.diagnosis.signals import check_length
+
     runs = [read_run(path) for path in args.runs]
+    for path, r in zip(args.runs, runs, strict=True):
+        check_length(r["t"], str(path))
     name = args.config
     if name is None:
         named = {r.sidecar.get("config") for r in runs}

@@ -30,7 +30,11 @@ def run(args) -> int:
     names = sorted(REGISTRY)
     if args.name:
         if args.name not in REGISTRY:
-            raise UserError(f"unknown effect '{args.name}' (registered: {', '.join(names)})")
+            import difflib
+
+            close = difflib.get_close_matches(args.name, names, 1)
+            raise UserError(f"unknown effect '{args.name}'" + (f"; did you mean '{close[0]}'?" if close else "")
+                            + f" (registered: {', '.join(names)}; 'derot effects' lists them all)")
         names = [args.name]
     for name in names:
         effect = REGISTRY[name]

@@ -37,6 +37,15 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from jaxsim.cli import UserError, check_output_dir, check_output_file
+
+    # Both outputs are checked before the first reproduction runs: none writes a figure for a page that must fail.
+    out = check_output_dir(args.out, "--out")
+    if args.markdown:
+        check_output_file(args.markdown, "--markdown", suffix=".md")
+        if Path(args.markdown).resolve() == out.resolve():
+            raise UserError(f"--markdown {args.markdown} is the --out directory; give a page name such as "
+                            f"{out / 'reproductions.md'}")
     from jaxsim.reproduce import NAMES, module
 
     names = NAMES if args.name == "all" else [args.name]

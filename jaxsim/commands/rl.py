@@ -117,7 +117,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..cli import UserError
+    from ..cli import UserError, check_output_file
 
     if args.rl_command != "train":
         raise UserError(f"unknown rl subcommand {args.rl_command}")
@@ -128,6 +128,14 @@ def run(args) -> int:
     if args.algo == "diffsim":
         if not args.out.endswith(".npz"):
             raise UserError("--algo diffsim saves a compensator checkpoint: --out must end in .npz")
+        check_output_file(args.out, "--out", suffix=".npz")
+        if args.inputs:
+            from ..rl.core import OBSERVATION
+
+            names = [o[0] for o in OBSERVATION]
+            bad = [c for c in args.inputs.split(",") if c not in names]
+            if bad:
+                raise UserError(f"--inputs: unknown observation column '{bad[0]}' (columns: {', '.join(names)})")
         from ..rl.diffsim import train_diffsim
         from ..rl.policies import save_policy
 
@@ -146,6 +154,7 @@ def run(args) -> int:
         return 0
     if not args.out.endswith(".zip"):
         raise UserError(f"--algo {args.algo} saves a stable-baselines3 model: --out must end in .zip")
+    check_output_file(args.out, "--out", suffix=".zip")
     from ..rl import require_sb3
 
     require_sb3(f"--algo {args.algo}")  # before JAX starts: the one-line error comes at once

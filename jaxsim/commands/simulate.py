@@ -28,12 +28,31 @@ from pathlib import Path
 NAME = "simulate"
 HELP = "run the closed loop on a reference profile and write a measurement-format run"
 
-def add_arguments(p):
-    from jaxsim.profiles import PROFILES
+# The profiles of jaxsim.profiles.PROFILES a user may simulate (jaxsim.diagnosis registers an internal
+# one there too) and the options each takes: named here, because jaxsim.profiles imports JAX, so that
+# parsing the command and refusing its options start no JAX (run() and a test check they agree).
+PROFILE_OPTIONS = {"chirp": ("amplitude", "f0", "f1"), "constant": ("velocity",), "field": ("dec", "ha"),
+                   "reversal": ("amplitude", "period"), "sine-velocity": ("velocity", "period")}
+MAX_TICKS = 50_000_000  # controller periods of one run (the trace is held in memory: ~14 h at 1 kHz)
 
+
+def seed(text: str) -> int:
+    """A --seed: a whole number the PRNG takes (0 <= seed < 2^63)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"expected a whole number in [0, 2^63), got '{text}'")
+    return value
+
+
+def add_arguments(p):
     p.add_argument("--config", default="test_stand",
                    help="configuration name (derot config list) or path of a TOML file (default: test_stand)")
-    p.add_argument("--profile", choices=sorted(PROFILES), default="sine-velocity",
+    p.add_argument("--profile", choices=sorted(PROFILE_OPTIONS), default="sine-velocity",
                    help="reference profile (default: sine-velocity)")
     p.add_argument("--velocity", type=float, metavar="RAD_PER_S",
                    help="constant: held velocity (default 0.01); sine-velocity: peak velocity "
@@ -53,12 +72,13 @@ def add_arguments(p):
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="rate of the written samples in Hz; must divide the controller rate (default: the controller rate)")
     p.add_argument("--effect", action="append", default=[], metavar="NAME[:key=value,...]",
-                   help="add a physical effect (repeatable); list values as key=[a b c]; see derot effects in "
-                        "docs/effects.md; e.g. backlash:width=9.7e-5")
+                   help="add a physical effect (repeatable); list values as key=[a b c]; `derot effects` lists the "
+                        "effects and their parameters with units and ranges (docs/extending.md: an effect of your "
+                        "own); e.g. backlash:width=9.7e-5")
     p.add_argument("--compensation", choices=["none", "lugre"], default="none",
                    help="model-based friction compensation in the torque loop (default: none)")
     p.add_argument("--no-noise", action="store_true", help="switch sensor noise off")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--out", required=True, metavar="RUN.csv", help="output CSV; the sidecar goes to RUN.json beside it")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
@@ -71,35 +91,98 @@ def _git_revision() -> str:
         return "unknown"
 
 
+def parse_effect_options(specs: list[str], structure=None) -> dict[str, dict]:
+    """{name: overrides} of the --effect options, each checked (name, parameters, bounds; against the
+    drive train `structure` if given); a bad one is refused naming that option and how to mend it."""
+    import difflib
+
+    from jaxsim.cli import UserError
+    from jaxsim.effects import REGISTRY
+    from jaxsim.effects.parameters import EffectError, effect_params
+    from jaxsim.model import parse_effect_spec
+
+    effects = {}
+    for spec in specs:
+        name, overrides = parse_effect_spec(spec)
+        if name in effects:
+            raise UserError(f"--effect {name} given twice; give all its parameters in one option: "
+                            f"--effect {name}:key=value,key=value")
+        try:
+            effect_params(name, overrides, structure)
+        except EffectError as exc:
+            if name not in REGISTRY:
+                close = difflib.get_close_matches(name, REGISTRY, 1)
+                hint = f"; did you mean '{close[0]}'?" if close else "; see derot effects"
+            else:
+                bad = [k for k in overrides if k not in REGISTRY[name].parameters]
+                close = difflib.get_close_matches(bad[0], REGISTRY[name].parameters, 1) if bad else []
+                hint = ((f"; did you mean '{close[0]}'?" if close else "")
+                        + f" (derot effects {name} shows its parameters and ranges)")
+            raise UserError(f"--effect {spec}: {exc}{hint}") from None
+        effects[name] = overrides
+    return effects
+
+
+def _check_options(args, controller_rate: float) -> int:
+    """The options that need no JAX to be checked; returns the decimation of the written samples."""
+    from jaxsim.cli import UserError
+
+    for key in ("velocity", "amplitude", "period", "f0", "f1", "dec", "ha", "zenith_limit", "duration", "rate"):
+        value = getattr(args, key)
+        if value is not None and not math.isfinite(value):
+            raise UserError(f"--{key.replace('_', '-')} {value}: must be a finite number")
+    keys = PROFILE_OPTIONS[args.profile]
+    stray = [k for k in ("velocity", "amplitude", "period", "f0", "f1", "dec", "ha")
+             if getattr(args, k) is not None and k not in keys]
+    if stray:
+        raise UserError(f"--{stray[0]} does not apply to profile {args.profile} (it takes {', '.join('--' + k for k in keys)})")
+    if not args.duration > 0:
+        raise UserError(f"--duration must be > 0 s, got {args.duration:g}")
+    if args.dec is not None and not -90 <= args.dec <= 90:
+        raise UserError(f"--dec must lie in [-90, 90] degrees, got {args.dec:g}")
+    if not 0 <= args.zenith_limit < 90:
+        raise UserError(f"--zenith-limit must lie in [0, 90) degrees, got {args.zenith_limit:g}")
+    n_ticks = int(round(args.duration * controller_rate))
+    if n_ticks > MAX_TICKS:
+        raise UserError(f"--duration {args.duration:g} s is {n_ticks} controller periods at {controller_rate:g} Hz, "
+                        f"more than one run holds ({MAX_TICKS}); simulate at most "
+                        f"{MAX_TICKS / controller_rate:g} s per run")
+    if args.rate is None:
+        return 1
+    ratio = controller_rate / args.rate
+    if args.rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+        raise UserError(f"--rate {args.rate:g} Hz must divide the controller rate {controller_rate:g} Hz "
+                        f"(e.g. --rate {controller_rate / 10:g})")
+    return int(round(ratio))
+
+
 def run(args) -> int:
+    from jaxsim.cli import UserError, check_output_file
+    from jaxsim.config import load_config
+
+    # What can be refused without JAX is refused first: nothing is computed, or written, for a run that must fail.
+    check_output_file(args.out, "--out", suffix=".csv")
+    config = load_config(args.config)
+    controller_rate = config.value("controller", "rate")
+    decimate = _check_options(args, controller_rate)
+
     import jax
     import numpy as np
     from tqdm import tqdm
 
     from jaxsim import ARCSEC, __version__
-    from jaxsim.cli import UserError
-    from jaxsim.config import load_config
     from jaxsim.measurement import UNITS_LINEAR, UNITS_ROTARY, trace_columns, write_run
-    from jaxsim.model import make_model, parse_effect_spec
-    from jaxsim.profiles import profile_params
+    from jaxsim.mechanics import Structure
+    from jaxsim.model import make_model
+    from jaxsim.profiles import PROFILES, profile_params
     from jaxsim.simulate import initial_carry, run_ticks
 
-    config = load_config(args.config)
-    effects = {}
-    for spec in args.effect:
-        name, overrides = parse_effect_spec(spec)
-        if name in effects:
-            raise UserError(f"--effect {name} given twice")
-        effects[name] = overrides
+    assert set(PROFILE_OPTIONS) <= set(PROFILES), "simulate.PROFILE_OPTIONS names a profile not in jaxsim.profiles"
+    structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))
+    effects = parse_effect_options(args.effect, structure)
     model, params = make_model(config, effects=effects, compensation=args.compensation, noise=not args.no_noise)
 
-    keys = {"constant": ["velocity"], "sine-velocity": ["velocity", "period"], "reversal": ["amplitude", "period"],
-            "chirp": ["amplitude", "f0", "f1"], "field": ["dec", "ha"]}[args.profile]
-    given = {k: getattr(args, k) for k in ("velocity", "amplitude", "period", "f0", "f1", "dec", "ha")
-             if getattr(args, k) is not None}
-    stray = sorted(set(given) - set(keys))
-    if stray:
-        raise UserError(f"--{stray[0]} does not apply to profile {args.profile} (it takes {', '.join('--' + k for k in keys)})")
+    given = {k: getattr(args, k) for k in PROFILE_OPTIONS[args.profile] if getattr(args, k) is not None}
     if args.profile == "chirp":
         given["duration"] = args.duration
     if "dec" in given:
@@ -107,15 +190,6 @@ def run(args) -> int:
     if "ha" in given:
         given["ha"] = given["ha"] * math.pi / 12.0
     profile_p = profile_params(args.profile, **given)
-    if not args.duration > 0:
-        raise UserError(f"--duration must be > 0 s, got {args.duration}")
-    controller_rate = 1.0 / model.dt
-    decimate = 1
-    if args.rate is not None:
-        ratio = controller_rate / args.rate
-        if args.rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
-            raise UserError(f"--rate {args.rate} Hz must divide the controller rate {controller_rate:g} Hz")
-        decimate = int(round(ratio))
     n_ticks = int(round(args.duration / model.dt))
     if args.profile == "field":
         from jaxsim.trajectory import OMEGA_EARTH, zenith_distance

@@ -36,7 +36,40 @@ def add_arguments(p):
     p.add_argument("--out", required=True, metavar="TRAJ.csv", help="output CSV")
 
 
+MAX_SAMPLES = 50_000_000  # rows of one track (held in memory: ~2.4 GB of float64 columns)
+
+
+def _check_options(args) -> int:
+    """The options, checked before JAX starts; returns the number of samples."""
+    from jaxsim.cli import UserError, check_output_file
+
+    check_output_file(args.out, "--out", example="track.csv")
+    for key in ("dec", "ha", "duration", "rate", "zenith_limit", "pressure", "temperature"):
+        value = getattr(args, key)
+        if not math.isfinite(value):
+            raise UserError(f"--{key.replace('_', '-')} {value}: must be a finite number")
+    if not -90 <= args.dec <= 90:
+        raise UserError(f"--dec must lie in [-90, 90] degrees, got {args.dec:g}")
+    if not args.duration > 0:
+        raise UserError(f"--duration must be > 0 s, got {args.duration:g}")
+    if not args.rate > 0:
+        raise UserError(f"--rate must be > 0 Hz, got {args.rate:g}")
+    if not 0 <= args.zenith_limit < 90:
+        raise UserError(f"--zenith-limit must lie in [0, 90) degrees, got {args.zenith_limit:g}")
+    if args.refraction and not args.pressure >= 0:
+        raise UserError(f"--pressure must be >= 0 hPa, got {args.pressure:g}")
+    if args.refraction and not args.temperature > -273.15:
+        raise UserError(f"--temperature must be above absolute zero (-273.15 degC), got {args.temperature:g}")
+    n = int(math.floor(args.duration * args.rate)) + 1
+    if n > MAX_SAMPLES:
+        raise UserError(f"--duration {args.duration:g} s at --rate {args.rate:g} Hz is {n} samples, more than one "
+                        f"track holds ({MAX_SAMPLES}); lower --rate or --duration")
+    return n
+
+
 def run(args) -> int:
+    n = _check_options(args)
+
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -46,11 +79,6 @@ def run(args) -> int:
     from jaxsim.profiles import PROFILES, evaluate, profile_params
     from jaxsim.trajectory import OMEGA_EARTH, altitude, parallactic_angle, refraction
 
-    if not -90 <= args.dec <= 90:
-        raise UserError(f"--dec must lie in [-90, 90] degrees, got {args.dec}")
-    if not args.duration > 0 or not args.rate > 0:
-        raise UserError("--duration and --rate must be > 0")
-    n = int(math.floor(args.duration * args.rate)) + 1
     t = jnp.arange(n) / args.rate
     dec = math.radians(args.dec)
     ha0 = args.ha * math.pi / 12

@@ -27,6 +27,8 @@ import scipy.signal
 CUTOFF_HZ = 100.0  # Butterworth cutoff on positions (IDIM-LS protocol)
 TARGET_RATE_HZ = 100.0  # decimated rate: 1 kHz / 10, a 40 Hz analysis band
 EDGE_S = 0.1  # s dropped at each end of a run after decimation
+MIN_ANALYSED = 8  # decimated samples a run must keep after its edges
+PADLEN = 28  # samples the zero-phase filters need at least (sosfiltfilt's default pad of the order-8 decimation filter + 1)
 
 
 @dataclasses.dataclass
@@ -93,6 +95,21 @@ def edge_samples(dt: float, q: int, edge_s: float = EDGE_S) -> int:
     return max(1, int(np.ceil(edge_s / (dt * q))))
 
 
+def check_length(t, name: str, target_rate_hz: float = TARGET_RATE_HZ) -> None:
+    """A MeasurementError if the run at times `t` is too short to analyse (the decimation's filters and
+    edges); the commands call it while reading the runs, before any work."""
+    t = np.asarray(t, dtype=float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    q = decimation_factor(dt, target_rate_hz)
+    need = max(PADLEN, q * (2 * edge_samples(dt, q) + MIN_ANALYSED))  # decimated: the edges dropped, MIN_ANALYSED left
+    if len(t) < need:
+        from ..measurement import MeasurementError
+
+        raise MeasurementError(f"{name}: {len(t)} samples ({t[-1] - t[0]:.3g} s at {1 / dt:.4g} Hz) are too few to "
+                               f"analyse: the {target_rate_hz:g} Hz decimation and its {EDGE_S:g} s edges need at "
+                               f"least {need} ({need * dt:.3g} s); record a longer run")
+
+
 def prepare(run, name: str | None = None, cutoff_hz: float = CUTOFF_HZ,
             target_rate_hz: float = TARGET_RATE_HZ) -> Prepared:
     """Uniform sampling, filtered positions, central-difference velocities and accelerations."""
@@ -111,6 +128,7 @@ def prepare(run, name: str | None = None, cutoff_hz: float = CUTOFF_HZ,
         v = np.gradient(xf, dt)
         return xf, v, np.gradient(v, dt)
 
+    check_length(t, name or str(getattr(run, "path", "run")), target_rate_hz)
     theta_f, v, a = derivatives(cols["theta"])
     vm = am = None
     if "theta_motor" in cols:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,14 @@ def load_compensators(models: list[str | Path], held_out_seed: int) -> list[Comp
         if not Path(m).is_file():
             raise ValueError(f"--models {m}: no such file (a compensator checkpoint .npz of derot rl train --algo "
                              "diffsim, or an SB3 model .zip with its .json)")
-        policy = load_policy(m)
+        if Path(m).suffix.lower() not in (".npz", ".zip"):
+            raise ValueError(f"--models {m}: not a compensator: a checkpoint .npz (derot rl train --algo diffsim) "
+                             "or an SB3 model .zip (--algo sac|td3|ppo)")
+        try:
+            policy = load_policy(m)
+        except (ValueError, OSError, KeyError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"--models {m}: cannot be read as a compensator ({type(exc).__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else 'damaged'})") from None
         env = policy.meta.get("env", {})
         if int(env.get("scenario_seed", -1)) == held_out_seed:
             raise ValueError(f"{m}: trained on scenario seed {held_out_seed}, the held-out seed; not a held-out test")

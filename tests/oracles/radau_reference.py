@@ -383,7 +383,7 @@ def study_report(rows, fs: float, oracle_wall: float, ref: Reference) -> str:
         "",
         "Choice: the configurations' default is 4 substeps (h = 250 us), whose worst instantaneous",
         "error (0.07 arcsec, in the breakaway chatter) is 30x below the 2 arcsec rms requirement, at a",
-        "quarter of the cost of 16; `--substeps`/`controller.substeps` = 16 meets the issue's numbers.",
+        "quarter of the cost of 16; `controller.substeps` = 16 (a configuration key) meets the issue's numbers.",
         "",
     ]
     return "\n".join(lines)

@@ -60,7 +60,14 @@ def run(args) -> int:
         todo = {n: available[n] for n in names}
     for name in todo:
         check_output_dir(outdir / name, "OUTDIR")
-    for name, hidden in todo.items():
-        write_scenario(outdir / name, hidden, seed=args.seed)
-        print(f"wrote {outdir / name} (hidden: {', '.join(hidden) or 'nothing'})")
+    import sys
+
+    from jaxsim.progress import progress_bar
+
+    with progress_bar(len(todo), "demo-data", "scenario") as bar:  # ~10 s each, the first with the compilation
+        for name, hidden in todo.items():
+            bar.set_postfix_str(name)
+            write_scenario(outdir / name, hidden, seed=args.seed)
+            bar.write(f"wrote {outdir / name} (hidden: {', '.join(hidden) or 'nothing'})", file=sys.stdout)
+            bar.advance(1)
     return 0

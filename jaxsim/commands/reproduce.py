@@ -19,6 +19,7 @@ Examples:
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 NAME = "reproduce"
@@ -46,18 +47,21 @@ def run(args) -> int:
         if Path(args.markdown).resolve() == out.resolve():
             raise UserError(f"--markdown {args.markdown} is the --out directory; give a page name such as "
                             f"{out / 'reproductions.md'}")
+    from jaxsim.progress import progress_bar
     from jaxsim.reproduce import NAMES, module
 
     names = NAMES if args.name == "all" else [args.name]
     results = []
-    for name in names:
-        result = module(name).run(Path(args.out), quick=args.quick)
-        results.append(result)
-        if not args.json:
-            print(result.table())
-            for fig in result.figures:
-                print(f"figure: {fig}")
-            print()
+    with progress_bar(len(names), "reproduce", "reproduction", compiling=False,
+                      bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}]{postfix}") as bar:
+        for name in names:
+            bar.set_postfix_str(f"running {name}")
+            result = module(name).run(Path(args.out), quick=args.quick)
+            results.append(result)
+            if not args.json:
+                text = [result.table(), *(f"figure: {fig}" for fig in result.figures), ""]
+                bar.write("\n".join(text), file=sys.stdout)
+            bar.advance(1)
     if args.json:
         print(json.dumps([{"name": r.name, "seed": r.seed_reference,
                            "rows": [vars(row) for row in r.rows], "figures": [str(f) for f in r.figures]}

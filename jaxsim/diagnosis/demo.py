@@ -28,7 +28,6 @@ scenario.
 
 from __future__ import annotations
 
-import json
 from functools import partial
 from pathlib import Path
 
@@ -38,6 +37,7 @@ import numpy as np
 
 from jaxsim.config import load_config
 from jaxsim.effects import REGISTRY
+from jaxsim.files import write_json
 from jaxsim.measurement import SPEC_COLUMNS, UNITS_ROTARY, Run, trace_columns, write_run
 from jaxsim.model import make_model
 from jaxsim.profiles import PROFILES, evaluate, profile_params
@@ -153,7 +153,7 @@ def write_scenario(outdir: str | Path, hidden: dict[str, dict], seed: int = 0, c
                    "sign_convention": "counter-clockwise positive", "axis": "rotary",
                    "units": {c: UNITS_ROTARY[c] for c in cols}, "source": "simulation (derot demo-data)"}
         write_run(outdir / f"{name}.csv", cols, sidecar, comments=["derot demo-data (truth in truth.json)"])
-    (outdir / "truth.json").write_text(json.dumps(truth, indent=1), encoding="utf-8")
+    write_json(outdir / "truth.json", truth)
     return truth
 
 

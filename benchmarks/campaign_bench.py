@@ -62,9 +62,9 @@ def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int | None, s
     from jaxsim.campaign import load_spec
     from jaxsim.campaign.spec import check_spec
 
-    base = load_spec()  # the default sky sweep; lanes None: its lanes
+    base = load_spec()  # the default sky sweep; lanes None: its lanes (automatic: from n and the devices)
     spec = dataclasses.replace(base, name="campaign-bench", n=n, seed=seed, exposure=exposure, pre_roll=pre_roll,
-                               lanes=min(lanes or base.lanes, n), source="benchmarks/campaign_bench.py")
+                               lanes=min(lanes, n) if lanes else base.lanes, source="benchmarks/campaign_bench.py")
     return check_spec(spec, "benchmarks/campaign_bench.py")
 
 
@@ -82,7 +82,7 @@ def time_campaign(spec, out, quiet: bool) -> dict:
     result = run_campaign(spec, out, quiet=quiet)
     wall = time.perf_counter() - t0
     s = result.summary
-    laid = dataclasses.replace(spec, chunk_size=s["chunks"]["size"])
+    laid = dataclasses.replace(spec, lanes=s["chunks"]["lanes"], chunk_size=s["chunks"]["size"])
     chunk_wall = []
     for i in range(n_chunks(laid)):
         with xr.open_dataset(chunk_path(out, i), engine="netcdf4") as ds:
@@ -194,7 +194,8 @@ def main(argv=None) -> int:
     p.add_argument("--exposure", type=float, default=120.0, help="exposure, s (default 120)")
     p.add_argument("--pre-roll", type=float, default=10.0, help="pre-roll, s (default 10, the campaign's)")
     p.add_argument("--lanes", type=int, default=None,
-                   help="lanes per compiled call (default: the default sky sweep's, 512; at most n)")
+                   help="lanes per compiled call (default: the default sky sweep's, automatic: 512 for 10 000 "
+                        "scenarios on 2 devices; at most n)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--devices", type=int, default=os.cpu_count() or 1, help="CPU host devices (default: CPU count)")
     p.add_argument("--numpy-batch", type=int, default=256, help="scenarios of the numpy run (default 256)")
@@ -214,7 +215,7 @@ def main(argv=None) -> int:
         campaign = time_campaign(spec, out, args.quiet)
     numpy = time_numpy(args.numpy_batch, args.numpy_ticks)
     report = {
-        "n": args.n, "exposure_s": args.exposure, "pre_roll_s": args.pre_roll, "lanes": spec.lanes, "xla": xla,
+        "n": args.n, "exposure_s": args.exposure, "pre_roll_s": args.pre_roll, "lanes": campaign["chunks"]["lanes"], "xla": xla,
         "campaign": campaign, "numpy": numpy,
         "numpy_projected_s": campaign["scenario_steps"] / numpy["scenario_steps_per_s"],
         "ratio": campaign["scenario_steps_per_s"] / numpy["scenario_steps_per_s"],

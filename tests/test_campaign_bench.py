@@ -25,4 +25,6 @@ def test_campaign_bench_main_runs_small(tmp_path, capsys):
     c = report["campaign"]
     assert c["n_scenarios"] == 8 and c["scenario_steps"] == c["n_simulated"] * 11_000
     assert c["wall_s"] > 0 and c["scenario_steps_per_s"] > 0 and report["numpy"]["scenario_steps_per_s"] > 0
-    assert report["ratio"] > 0 and not report["full_size"] and report["lanes"] == 8
+    assert report["ratio"] > 0 and not report["full_size"]
+    # automatic lanes (the default sky sweep's): one block per device just wide enough for the 8 scenarios
+    assert report["lanes"] == c["chunks"]["lanes"] and report["lanes"] * len(c["devices"]) in (8, 16)

@@ -85,7 +85,7 @@ def test_spec_errors_name_the_key(tmp_path, text, key):
 
 
 @pytest.mark.parametrize("text,key", [
-    ('config = "no_such_config"', "no_such_config: no such configuration; shipped ones are"),
+    ('config = "no_such_config"', "no_such_config: no such configuration (shipped: emps, micado"),
     ('config = "emps"', "config: emps is a linear axis"),
     ("exposure = 1.0005", "exposure = 1.0005 s is not a whole number of controller periods"),
     ("[space]\ncoulomb_scale = 3.0", "space.coulomb_scale / space.stiction_scale: scenario 0 has Fc"),

@@ -10,13 +10,13 @@ from jaxsim.model import make_model
 from jaxsim.profiles import profile_params
 from jaxsim.simulate import simulate
 
+PARAMS = [("friction", "coulomb"), ("friction", "stribeck_velocity"), ("load", "inertia")]
 
-@pytest.mark.parametrize("section,key,rel_step", [
-    ("friction", "coulomb", 1e-4),
-    ("friction", "stribeck_velocity", 1e-4),
-    ("load", "inertia", 1e-4),
-])
-def test_grad_matches_finite_differences(section, key, rel_step):
+
+@pytest.fixture(scope="module")
+def closed_loop():
+    """The loss over the three parameters at once: one compilation of its gradient and one of the loss,
+    shared by the parameters' finite differences."""
     model, params = make_model(load_config("test_stand"), noise=False)
     # No quantisation: rounding is piecewise constant and has no useful derivative.
     params = {**params, "sensors": {**params["sensors"], "encoder_resolution": jnp.asarray(0.0),
@@ -24,15 +24,27 @@ def test_grad_matches_finite_differences(section, key, rel_step):
     prof = profile_params("constant", velocity=0.03, ramp=0.5)
 
     def loss(x):
-        p = {**params, section: {**params[section], key: x}}
+        p = dict(params)
+        for (section, key), v in zip(PARAMS, x, strict=True):
+            p[section] = {**p[section], key: v}
         tr = simulate(model, p, "constant", prof, jax.random.PRNGKey(0), 1500)
         return jnp.mean(tr.encoder_error**2) * 1e12  # (urad)^2
 
-    x0 = params[section][key]
-    g = jax.jit(jax.grad(loss))(x0)
-    f = jax.jit(loss)
-    h = rel_step * x0
-    fd = (f(x0 + h) - f(x0 - h)) / (2 * h)
+    x0 = [jnp.asarray(params[section][key]) for section, key in PARAMS]
+    return x0, jax.jit(jax.grad(loss))(x0), jax.jit(loss)
+
+
+@pytest.mark.parametrize("index", range(len(PARAMS)), ids=[f"{s}-{k}" for s, k in PARAMS])
+def test_grad_matches_finite_differences(index, closed_loop):
+    x0, grads, f = closed_loop
+    rel_step = 1e-4
+    g = grads[index]
+    h = rel_step * x0[index]
+
+    def at(dx):
+        return [x + (dx if j == index else 0.0) for j, x in enumerate(x0)]
+
+    fd = (f(at(h)) - f(at(-h))) / (2 * h)
     assert np.isfinite(g)
-    assert g == pytest.approx(float(fd), rel=2e-3, abs=1e-9 * abs(float(f(x0)) / float(x0)))
+    assert g == pytest.approx(float(fd), rel=2e-3, abs=1e-9 * abs(float(f(x0)) / float(x0[index])))
     assert abs(float(g)) > 0

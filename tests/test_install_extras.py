@@ -129,7 +129,8 @@ def test_sb3_model_without_the_extra_is_one_line_exit_2(no_sb3, tmp_path, capsys
     model = tmp_path / "sac.zip"
     model.write_bytes(b"")
     assert main(["compensators", "--models", str(model), "--n", "1", "--devices", "1", "--quiet"]) == 2
-    err = capsys.readouterr().err
+    # in-process after other tests started JAX, main may warn that XLA_FLAGS cannot change now: not the error
+    err = "".join(line for line in capsys.readouterr().err.splitlines(True) if ": warning: " not in line)
     assert err == f"derot compensators: error: loading {model} (a stable-baselines3 model) {EXTRA_HINT}\n", err
 
 

@@ -109,9 +109,8 @@ def execute(args):
     The caller has applied the process policy for `host_devices(args)` (derot's main, script_main)."""
     from pathlib import Path
 
-    from jaxsim.campaign import CampaignError, load_spec, run_campaign, with_overrides
-    from jaxsim.campaign.results import read_manifest
-    from jaxsim.campaign.spec import from_dict
+    # the spec's modules only (no JAX): a refused file or --out is said at once
+    from jaxsim.campaign.spec import CampaignError, from_dict, load_spec, with_overrides
     from jaxsim.cli import UserError
 
     def log(msg):
@@ -129,12 +128,19 @@ def execute(args):
                 out = Path(args.out)
             else:
                 raise UserError("--resume needs the directory: --resume DIR (or --out DIR)")
-            spec = load_spec(args.campaign) if args.campaign else from_dict(read_manifest(out)["spec"], str(out))
+            if args.campaign:
+                spec = load_spec(args.campaign)
+            else:
+                from jaxsim.campaign.results import read_manifest
+
+                spec = from_dict(read_manifest(out)["spec"], str(out))
         else:
             spec = load_spec(args.campaign)
         spec = with_overrides(spec, config=args.config, n=args.n, seed=args.seed, chunk_size=args.chunk_size)
         out = out or Path(args.out or Path("out") / spec.name)
         _check_out(out, bool(args.resume))
+        from jaxsim.campaign.driver import run_campaign
+
         result = run_campaign(spec, out, resume=bool(args.resume), quiet=args.quiet, log=log, workers=args.workers,
                               scheduler=args.scheduler)
         complete = bool(args.resume) and result.computed_chunks == 0

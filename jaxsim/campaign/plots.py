@@ -158,12 +158,14 @@ def _rms_scale(values: np.ndarray):
 
 
 def _plain_log_ticks(axis) -> None:
-    """Log axis labels as plain numbers (1, 2, 5 per decade over up to two decades, else 1 and 3)."""
+    """Log axis labels as plain numbers: 1, 2, 5 per decade over up to two decades, 1 and 3 up to four,
+    decades only beyond (wider axes ran their labels together)."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     lo, hi = sorted(axis.get_view_interval())
     decades = math.log10(hi / lo) if lo > 0 and hi > 0 else 3.0
-    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0) if decades <= 2.2 else (1.0, 3.0)))
+    subs = (1.0, 2.0, 5.0) if decades <= 2.2 else (1.0, 3.0) if decades <= 4.2 else (1.0,)
+    axis.set_major_locator(LogLocator(subs=subs))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
 

@@ -128,8 +128,9 @@ def test_named_variables_reach_an_effect_a_path_variable_compiles_in():
 
 
 def test_a_run_split_anywhere_follows_one_reference_schedule():
-    """Calls of 7, 33 (two whole chunks off the anchors) and 60 ticks against one call of 100: the same
-    references and states, to the rounding of the absolute track angle."""
+    """Calls of 7, 33 (two whole chunks off the anchors), 7 and 33 ticks against one call of 80: the same
+    references and states, to the rounding of the absolute track angle (two call lengths besides the
+    whole: three compilations)."""
     model, params = make_model(load_config("micado"), noise=False)
     pp = profile_params("field", dec=-0.5, ha=-0.4)
     key = jax.random.PRNGKey(0)
@@ -139,9 +140,9 @@ def test_a_run_split_anywhere_follows_one_reference_schedule():
         return ClosedLoop(model, params, "field", pp).run(key, carry, first, n, True)
 
     start = jax.jit(lambda: ClosedLoop(model, params, "field", pp).initial())()
-    _, whole = run(start, 0, 100)
+    _, whole = run(start, 0, 80)
     carry, parts, first = start, [], 0
-    for n in (7, 33, 60):
+    for n in (7, 33, 7, 33):
         carry, trace = run(carry, first, n)
         parts.append(trace)
         first += n
@@ -150,5 +151,5 @@ def test_a_run_split_anywhere_follows_one_reference_schedule():
     np.testing.assert_allclose(split.omega_ref, whole.omega_ref, rtol=1e-9)
     np.testing.assert_allclose(split.instrument_error, whole.instrument_error, rtol=0, atol=1e-15)
     # both are the exact track, interpolated between anchors, to rounding
-    exact = jax.vmap(lambda t: ClosedLoop(model, params, "field", pp).reference(t))(jnp.arange(100) * model.dt)
+    exact = jax.vmap(lambda t: ClosedLoop(model, params, "field", pp).reference(t))(jnp.arange(80) * model.dt)
     np.testing.assert_allclose(whole.theta_ref, exact.theta, rtol=0, atol=1e-15)

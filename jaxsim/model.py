@@ -95,6 +95,8 @@ def parse_effect_spec(spec: str) -> tuple[str, dict]:
                 raise EffectError(f"--effect {spec}: expected key=value, got '{item}' "
                                   f"(e.g. --effect {name}:{item.strip() or 'key'}=1.0; a list as key=[a b c])")
             value = value.strip()
+            if key.strip() in overrides:
+                raise EffectError(f"--effect {spec}: '{key.strip()}' is given twice; give each parameter once")
             try:
                 if value.startswith("["):
                     numbers = value.strip("[]").replace(",", " ").split()

@@ -115,6 +115,8 @@ CASES = [
     case("simulate-rate-not-a-divisor", "simulate --rate 7 --out r.csv", "must divide the controller rate"),
     case("simulate-seed-out-of-range", "simulate --seed 1180591620717411303424 --out r.csv", ("--seed", "2^63")),
     case("simulate-effect-unknown", "simulate --effect nope --out r.csv", "--effect nope: unknown effect 'nope'"),
+    case("simulate-effect-key-twice", "simulate --effect backlash:width=1e-5,width=2e-5 --out r.csv",
+         "'width' is given twice"),
     case("simulate-effect-name-typo", "simulate --effect backlsh --out r.csv", "did you mean 'backlash'"),
     case("simulate-effect-parameter-typo", "simulate --effect backlash:widht=1 --out r.csv",
          ("--effect backlash:widht=1", "no parameter 'widht'", "did you mean 'width'")),

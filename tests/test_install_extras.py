@@ -134,23 +134,14 @@ def test_sb3_model_without_the_extra_is_one_line_exit_2(no_sb3, tmp_path, capsys
     assert err == f"derot compensators: error: loading {model} (a stable-baselines3 model) {EXTRA_HINT}\n", err
 
 
-def test_rl_help_constants_match_the_environment():
-    """commands/rl.py writes the environment's defaults out (its parser imports no JAX): they must be core's."""
+def test_rl_help_step_matches_the_environment():
+    """commands/rl.py states the micado controller rate for its help's milliseconds: it must be the config's."""
     from jaxsim.commands import rl as cmd
-    from jaxsim.rl import core
-    from jaxsim.rl.diffsim import train_diffsim
-
-    assert cmd.TICKS_PER_STEP == core.TICKS_PER_STEP and cmd.EXPOSURE == core.EXPOSURE
-    assert cmd.PRE_ROLL_MS == pytest.approx(core.PRE_ROLL * 1e3)
-    assert cmd.OBSERVATION == tuple(o[0] for o in core.OBSERVATION)
     from jaxsim.config import load_config
+    from jaxsim.rl import core
 
-    rate = load_config("micado").value("controller", "rate")  # Hz
-    assert cmd.STEP_MS == pytest.approx(core.TICKS_PER_STEP / rate * 1e3)
-    defaults = inspect.signature(train_diffsim).parameters
-    assert cmd.DIFFSIM_LEARNING_RATE == defaults["learning_rate"].default
-    assert cmd.DIFFSIM_BATCH == defaults["batch"].default
-
+    assert cmd.RATE_HZ == load_config("micado").value("controller", "rate")  # Hz
+    assert cmd.STEP_MS == pytest.approx(core.TICKS_PER_STEP / cmd.RATE_HZ * 1e3)
 
 def test_every_rl_train_option_is_explained():
     parser = main.__globals__["build_parser"]()

@@ -13,22 +13,19 @@ from __future__ import annotations
 import shlex
 import sys
 
+from ..rl.episode import DIFFSIM_BATCH, DIFFSIM_LEARNING_RATE, EXPOSURE, PRE_ROLL, TICKS_PER_STEP
+from ..rl.episode import OBSERVATION as _COLUMNS
 from . import nonnegative_int, positive_int
 
 NAME = "rl"
 HELP = "train learned friction compensators (stable-baselines3 SAC/TD3/PPO, or diffsim through the JAX plant)"
 ALGOS = ("sac", "td3", "ppo", "diffsim")
 
-# The environment's defaults, written out so that the parser imports no JAX (jaxsim.rl.core imports it):
-# tests/test_install_extras.py checks them against jaxsim.rl.core and jaxsim.rl.diffsim.
-TICKS_PER_STEP = 5  # controller periods per environment step (core.TICKS_PER_STEP); 1 kHz micado controller
-STEP_MS = 5  # ms of plant time per environment step
-PRE_ROLL_MS = 5  # ms, the classical loop alone from rest before the first observation (core.PRE_ROLL)
-EXPOSURE = 10.0  # s, the episode (core.EXPOSURE)
-OBSERVATION = ("position_error", "velocity_error", "omega_ref", "alpha_ref", "sin_theta", "cos_theta",
-               "motor_velocity", "classical_torque")  # core.OBSERVATION's names, in order
-DIFFSIM_LEARNING_RATE = 3e-3
-DIFFSIM_BATCH = 16
+# The environment's defaults come from jaxsim.rl.episode (plain data, so the parser imports no JAX).
+OBSERVATION = tuple(c[0] for c in _COLUMNS)  # the observation's column names, in order
+PRE_ROLL_MS = round(PRE_ROLL * 1e3, 6)  # ms
+RATE_HZ = 1000.0  # the micado controller's rate (jaxsim/configs/micado.toml controller.rate), for the help's ms
+STEP_MS = round(TICKS_PER_STEP / RATE_HZ * 1e3, 6)  # ms of plant time per environment step
 
 TRAIN_DESCRIPTION = f"""\
 Train one learned friction compensator on the Derotator-v0 environment
@@ -36,9 +33,9 @@ Train one learned friction compensator on the Derotator-v0 environment
 
 An episode is one field-rotation track of the campaign scenario space on the
 micado derotator. The classical closed loop starts from rest and runs alone
-for {PRE_ROLL_MS} ms; then, for --exposure s, the compensator adds a torque to the
+for {PRE_ROLL_MS:g} ms; then, for --exposure s, the compensator adds a torque to the
 classical controller's command once per environment step ({TICKS_PER_STEP} controller
-periods = {STEP_MS} ms of plant time; the default {EXPOSURE:g} s episode is {EXPOSURE * 1000 / STEP_MS:.0f} steps).
+periods = {STEP_MS:g} ms of plant time; the default {EXPOSURE:g} s episode is {EXPOSURE * 1000 / STEP_MS:.0f} steps).
 
 Training scenarios are drawn with campaign seed --scenario-seed (default 1);
 seed 0 is kept for the held-out comparison of `derot compensators`.
@@ -81,7 +78,7 @@ def add_arguments(parser) -> None:
                         "the JAX plant); see Algorithms above")
     t.add_argument("--steps", type=positive_int, required=True, metavar="N",
                    help=f"sac/td3/ppo: environment steps in all, summed over the lanes (one step = "
-                        f"{STEP_MS} ms of plant time); diffsim: Adam iterations")
+                        f"{STEP_MS:g} ms of plant time); diffsim: Adam iterations")
     t.add_argument("--seed", type=nonnegative_int, default=0, metavar="N",
                    help="training seed: network initialisation, exploration, scenario draws (default 0)")
     t.add_argument("--out", required=True, metavar="MODEL",
@@ -103,7 +100,7 @@ def add_arguments(parser) -> None:
                    help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
                         "on the model-based LuGre friction compensation)")
     t.add_argument("--exposure", type=float, default=EXPOSURE, metavar="S",
-                   help=f"episode length, s of plant time after the {PRE_ROLL_MS} ms classical pre-roll from rest "
+                   help=f"episode length, s of plant time after the {PRE_ROLL_MS:g} ms classical pre-roll from rest "
                         f"(default {EXPOSURE:g}: {EXPOSURE * 1000 / STEP_MS:.0f} steps)")
     t.add_argument("--validate-every", type=nonnegative_int, default=25, metavar="N",
                    help="diffsim: every N Adam iterations measure the environment return (the real plant) on 32 "
@@ -130,12 +127,9 @@ def run(args) -> int:
             raise UserError("--algo diffsim saves a compensator checkpoint: --out must end in .npz")
         check_output_file(args.out, "--out", suffix=".npz")
         if args.inputs:
-            from ..rl.core import OBSERVATION
-
-            names = [o[0] for o in OBSERVATION]
-            bad = [c for c in args.inputs.split(",") if c not in names]
+            bad = [c for c in args.inputs.split(",") if c not in OBSERVATION]
             if bad:
-                raise UserError(f"--inputs: unknown observation column '{bad[0]}' (columns: {', '.join(names)})")
+                raise UserError(f"--inputs: unknown observation column '{bad[0]}' (columns: {', '.join(OBSERVATION)})")
         from ..rl.diffsim import train_diffsim
         from ..rl.policies import save_policy
 

@@ -15,7 +15,7 @@ scenarios with the constants shared, jitted once per shape. Units (docs/rl.md):
 
 - action a in [-1, 1] -> torque a * scales.action_torque (N m at the motor shaft, 2 Fs / N), added to the
   classical torque command before saturation (`tau_extra` of ClosedLoop.tick);
-- observation: OBSERVATION below, each quantity divided by its scale, clipped to +-OBS_BOUND;
+- observation: OBSERVATION (jaxsim.rl.episode), each quantity divided by its scale, clipped to +-OBS_BOUND;
 - reward of a step: -(mean over its ticks of e^2) / error_scale^2 - action_penalty a^2,
   e = theta_ref - band encoder reading (the requirement's error).
 """
@@ -31,19 +31,8 @@ import numpy as np
 
 from .. import ARCSEC
 from ..params import merge
+from .episode import EXPOSURE, OBSERVATION, PRE_ROLL, TICKS_PER_STEP  # noqa: F401 - the defaults, re-exported
 
-# name, unit, meaning: the columns of the observation vector, in this order
-OBSERVATION: tuple[tuple[str, str, str], ...] = (
-    ("position_error", "error_scale (rad)", "theta_ref - band encoder reading at the last tick of the step"),
-    ("velocity_error", "velocity_scale (rad/s)", "omega_ref - motor-encoder velocity / N (bearing-referred)"),
-    ("omega_ref", "omega_scale (rad/s)", "reference (preset-track) bearing velocity"),
-    ("alpha_ref", "alpha_scale (rad/s^2)", "reference bearing acceleration"),
-    ("sin_theta", "1", "sin of the bearing angle (encoder reading; 0 at the start of the track)"),
-    ("cos_theta", "1", "cos of the bearing angle"),
-    ("motor_velocity", "motor_velocity_scale (rad/s)", "motor-encoder velocity (backward difference), motor shaft"),
-    ("classical_torque", "torque_scale (N m)", "motor torque command less the action's torque (the classical "
-                                               "controller's part), motor shaft"),
-)
 OBS_BOUND = 10.0  # scaled quantities are clipped to +-OBS_BOUND (sin/cos lie in [-1, 1])
 OBS_LOW = np.array([-OBS_BOUND] * 4 + [-1.0, -1.0] + [-OBS_BOUND] * 2, np.float32)
 OBS_HIGH = -OBS_LOW
@@ -51,9 +40,6 @@ SEQUENTIAL_SUM_TICKS = 16  # advance sums e^2 tick by tick (unrolled) up to this
 RUNAWAY_ARCSEC = 3600.0  # |e| beyond this (1 deg), or a non-finite state, terminates the episode
 
 # Defaults (docs/rl.md explains each choice)
-TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
-PRE_ROLL = 0.005  # s, classical loop alone from rest before the episode's first observation (one decision)
-EXPOSURE = 10.0  # s, the episode (2000 steps of 5 ms): the start transient and the settled tracking after it
 ERROR_SCALE_ARCSEC = 0.05  # reward and position-error unit (5x the 0.01 arcsec sensor-noise floor)
 ACTION_PENALTY = 0.01  # weight of a^2 in the reward
 ACTION_STICTIONS = 2.0  # action unit = this many nominal bearing stictions, referred to the motor (Fs / N)

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import core
+from .episode import DIFFSIM_BATCH, DIFFSIM_LEARNING_RATE
 from .policies import Policy, apply_policy, init_mlp
 from .scenarios import TRAIN_SCENARIOS, TRAIN_SEED, ScenarioSet, training_spec
 
@@ -102,7 +103,8 @@ def _optimizer(learning_rate: float, iterations: int):
     return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
 
 
-def train_diffsim(iterations: int, seed: int = 0, batch: int = 16, learning_rate: float = 3e-3,
+def train_diffsim(iterations: int, seed: int = 0, batch: int = DIFFSIM_BATCH,
+                  learning_rate: float = DIFFSIM_LEARNING_RATE,
                   hidden: tuple[int, ...] = (32, 32), window: int = WINDOW, inputs: tuple[str, ...] | None = None,
                   env_kwargs: dict | None = None, log_csv=None, validate_every: int = 0, validation: int = VALIDATION,
                   progress: bool = True, command: str = "") -> Policy:

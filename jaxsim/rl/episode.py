@@ -1,0 +1,24 @@
+"""The derotator environment's episode defaults and observation columns: plain data, no JAX.
+
+jaxsim.rl.core builds the environment on them; `derot rl train`'s parser reads them for its help
+(a parser imports no JAX). docs/rl.md explains each choice.
+"""
+
+TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
+PRE_ROLL = 0.005  # s, classical loop alone from rest before the episode's first observation (one decision)
+EXPOSURE = 10.0  # s, the episode (2000 steps of 5 ms): the start transient and the settled tracking after it
+DIFFSIM_BATCH = 16  # scenarios (whole episodes) per gradient batch of jaxsim.rl.diffsim
+DIFFSIM_LEARNING_RATE = 3e-3  # Adam's initial step size in diffsim (a cosine decay follows; docs/rl.md)
+
+# name, unit, meaning: the columns of the observation vector, in this order
+OBSERVATION: tuple[tuple[str, str, str], ...] = (
+    ("position_error", "error_scale (rad)", "theta_ref - band encoder reading at the last tick of the step"),
+    ("velocity_error", "velocity_scale (rad/s)", "omega_ref - motor-encoder velocity / N (bearing-referred)"),
+    ("omega_ref", "omega_scale (rad/s)", "reference (preset-track) bearing velocity"),
+    ("alpha_ref", "alpha_scale (rad/s^2)", "reference bearing acceleration"),
+    ("sin_theta", "1", "sin of the bearing angle (encoder reading; 0 at the start of the track)"),
+    ("cos_theta", "1", "cos of the bearing angle"),
+    ("motor_velocity", "motor_velocity_scale (rad/s)", "motor-encoder velocity (backward difference), motor shaft"),
+    ("classical_torque", "torque_scale (N m)", "motor torque command less the action's torque (the classical "
+                                               "controller's part), motor shaft"),
+)

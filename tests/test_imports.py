@@ -4,25 +4,15 @@ Each check runs in a fresh Python process (this one has JAX started by the other
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from fresh_python import WALK_MODULES, fresh_python
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _python(code: str, timeout: float = 300) -> dict:
-    """Run `code` in a fresh interpreter (the checkout first on sys.path); it prints one JSON line last."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    env.pop("XLA_FLAGS", None)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env,
-                          cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 _STATE = """
@@ -38,7 +28,7 @@ def x64():
 
 
 def test_cli_parser_imports_no_jax():
-    state = _python(_STATE + """
+    state = fresh_python(_STATE + """
 import jaxsim, jaxsim.cli
 jaxsim.cli.build_parser().parse_args(["campaign", "--n", "64"])
 print(json.dumps({"jax": "jax" in sys.modules, "backend": backend(), "xla_flags": os.environ.get("XLA_FLAGS")}))
@@ -49,7 +39,7 @@ print(json.dumps({"jax": "jax" in sys.modules, "backend": backend(), "xla_flags"
 def test_every_command_parser_starts_no_backend():
     # Every command's options and help, sub-subcommands included: no JAX, no heavy library imported, so that
     # `derot X --help` answers at once (a JAX import alone takes ~1 s).
-    state = _python(_STATE + """
+    state = fresh_python(_STATE + """
 import argparse
 import jaxsim.cli
 def walk(p):
@@ -67,16 +57,7 @@ print(json.dumps({"backend": backend(), "x64": x64(), "xla_flags": os.environ.ge
 
 
 def test_importing_every_module_starts_no_backend_and_leaves_jax_settings():
-    state = _python(_STATE + """
-import importlib, pkgutil
-import campaigns, envs, jaxsim
-names = []
-for package in (jaxsim, envs, campaigns):
-    for m in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
-        importlib.import_module(m.name)
-        names.append(m.name)
-        if backend():
-            break
+    state = fresh_python(_STATE + "stop = backend\n" + WALK_MODULES + """
 print(json.dumps({"last": names[-1], "n": len(names), "backend": backend(), "x64": x64(),
                   "xla_flags": os.environ.get("XLA_FLAGS")}))
 """)
@@ -88,7 +69,7 @@ print(json.dumps({"last": names[-1], "n": len(names), "backend": backend(), "x64
 
 def test_float64_for_library_users():
     # Documented path: make_model switches float64 on; jaxsim.enable_x64() does it explicitly.
-    state = _python(_STATE + """
+    state = fresh_python(_STATE + """
 import jaxsim
 from jaxsim.config import load_config
 from jaxsim.model import make_model
@@ -113,7 +94,7 @@ def test_runtime_flags_keep_the_users():
 
 def test_main_sets_the_command_devices_before_jax_starts():
     # `derot campaign --devices 2` in a fresh process: XLA_FLAGS set before the backend starts, no restart.
-    state = _python(_STATE + """
+    state = fresh_python(_STATE + """
 import jaxsim.cli
 from jaxsim.commands import campaign
 seen = {}

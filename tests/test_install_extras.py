@@ -12,31 +12,19 @@ scipy's array-API helpers take any "torch" key of sys.modules for the module and
 from __future__ import annotations
 
 import inspect
-import json
-import os
 import re
-import subprocess
 import sys
 import tomllib
 from pathlib import Path
 
 import pytest
+from fresh_python import WALK_MODULES, fresh_python
 
 from jaxsim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCKED = ("torch", "stable_baselines3")
 EXTRA_HINT = "needs stable-baselines3 and torch: pip install 'derot[rl]' (CPU build: see README)"
-
-
-def _python(code: str, timeout: float = 300) -> dict:
-    """Run `code` in a fresh interpreter (the checkout first on sys.path); it prints one JSON line last."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    env.pop("XLA_FLAGS", None)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env,
-                          cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 class NotInstalled:
@@ -60,14 +48,8 @@ sys.meta_path.insert(0, NotInstalled())
 
 
 def test_everything_but_sb3_imports_and_runs_without_torch():
-    state = _python(_BLOCK + """
-import importlib, json, pkgutil
-import campaigns, envs, jaxsim
-names = []
-for package in (jaxsim, envs, campaigns):
-    for m in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
-        importlib.import_module(m.name)
-        names.append(m.name)
+    state = fresh_python(_BLOCK + "def stop():\n    return False\n" + WALK_MODULES + """
+import json
 import jaxsim.cli
 from jaxsim.campaign import load_spec, run_campaign  # the campaign driver
 from jaxsim.rl.compare import shipped_models
@@ -86,7 +68,7 @@ print(json.dumps({"n": len(names), "driver": "jaxsim.campaign.driver" in sys.mod
 
 
 def test_parser_imports_no_torch_and_rl_help_no_jax():
-    state = _python("""
+    state = fresh_python("""
 import contextlib, io, json, sys
 import jaxsim.cli
 parser = jaxsim.cli.build_parser()

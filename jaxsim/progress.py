@@ -7,8 +7,11 @@ A JAX job's first update comes after the compilation, which takes as long as man
 updates together; tqdm's rate since the start then promises an ETA several times too long
 (19 min for a 6-minute campaign). So the rate here is measured from the first update on: the
 ETA reads "?" (and the postfix says "compiling" until then) and is the remaining work at the
-rate since that update afterwards. `stages(names, desc)` is the same bar over named steps
-whose lengths are unknown (a fit's stages): the postfix names the step being run.
+rate since that update afterwards. `stages(desc, total)` is a bar over named steps whose lengths
+are unknown (a fit's stages), whose total may grow as they become known (a diagnosis learns its
+selection rounds as it goes): `step(name)` completes the previous step and names this one in the
+postfix, `step.expect(n)` announces n more, `step.note(detail)` says where the current one stands.
+Library functions take `progress=NO_PROGRESS` (no bar).
 
 Imports tqdm only (no JAX), so a command's parser can import this module.
 """
@@ -66,21 +69,59 @@ def progress_bar(total: float | None, desc: str, unit: str, disable: bool = Fals
         bar.close()
 
 
+STEPS_FORMAT = "{l_bar}{bar}| {n:.0f}/{total:.0f} steps [{elapsed}]{postfix}"
+
+
+class Steps:
+    """Named steps on a bar (None: nothing shown)."""
+
+    def __init__(self, bar=None):
+        self.bar = bar
+        self.started = False
+        self.name = ""
+
+    def expect(self, n: int) -> None:
+        if self.bar is not None and n > 0:
+            self.bar.total += n
+            self.bar.refresh()
+
+    def __call__(self, name: str) -> None:
+        if self.bar is None:
+            return
+        if self.started:
+            self._complete()
+        self.started = True
+        self.name = name
+        self.bar.set_postfix_str(name)
+
+    def note(self, detail: str) -> None:
+        """Where the current step stands ('iteration 3'), beside its name (the step not completed)."""
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"{self.name}, {detail}")
+
+    def _complete(self) -> None:
+        if self.bar.n + 1 > self.bar.total:  # a step not announced: the total follows
+            self.bar.total = self.bar.n + 1
+        self.bar.update(1)
+
+    def finish(self) -> None:
+        if self.bar is not None and self.started:
+            self._complete()
+            self.bar.total = self.bar.n  # steps announced but not needed (an early stop): the bar ends full
+            self.bar.set_postfix_str("done")
+            self.started = False
+
+
+NO_PROGRESS = Steps(None)
+
+
 @contextlib.contextmanager
-def stages(names, desc: str, disable: bool = False):
-    """A bar over named steps: `with stages([...], "diagnose") as step: step("base fit") ...`; each call
-    completes the previous step and names the next one in the postfix."""
-    names = list(names)
-    with progress_bar(total=len(names), desc=desc, unit="step", disable=disable, compiling=False,
-                      bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} steps [{elapsed}]{postfix}") as bar:
-        started = [False]
-
-        def step(name: str) -> None:
-            if started[0]:
-                bar.update(1)
-            started[0] = True
-            bar.set_postfix_str(name)
-
-        yield step
-        if started[0]:
-            bar.update(min(1, bar.total - bar.n))
+def stages(desc: str, total: int = 0, quiet: bool = False):
+    """A `Steps` on a progress bar (stderr; none when `quiet`), `total` steps announced."""
+    if quiet:
+        yield NO_PROGRESS
+        return
+    with progress_bar(total=max(total, 1), desc=desc, unit="step", compiling=False, bar_format=STEPS_FORMAT) as bar:
+        steps = Steps(bar)
+        yield steps
+        steps.finish()

@@ -58,9 +58,9 @@ def run(args) -> int:
 
     from jaxsim.diagnosis import Analysis
     from jaxsim.diagnosis.plots import plot_channel
-    from jaxsim.diagnosis.steps import step_bar
+    from jaxsim.progress import stages
 
-    with step_bar("compare", total=1, quiet=args.quiet) as progress:
+    with stages("compare", total=1, quiet=args.quiet) as progress:
         progress("prepare (filters, model)")
         analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
         report, step = analysis.compare(progress=progress)

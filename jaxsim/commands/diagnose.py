@@ -47,9 +47,9 @@ def run(args) -> int:
         raise UserError(plan.missing())
 
     from jaxsim.diagnosis import Analysis
-    from jaxsim.diagnosis.steps import step_bar
+    from jaxsim.progress import stages
 
-    with step_bar("diagnose", total=1, quiet=args.quiet) as progress:
+    with stages("diagnose", total=1, quiet=args.quiet) as progress:
         progress("prepare (filters, model)")
         analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
         result = analysis.diagnose(progress=progress)

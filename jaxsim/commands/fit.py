@@ -70,12 +70,12 @@ def run(args) -> int:
     from jaxsim.diagnosis import Analysis
     from jaxsim.diagnosis.configio import fitted_config_text, write_fitted_config
     from jaxsim.diagnosis.plots import plot_steps
-    from jaxsim.diagnosis.steps import step_bar
+    from jaxsim.progress import stages
 
     analysis = Analysis(config, runs, names, tracking=not args.no_tracking)
     analysis.check_fit(add, only)  # refused before the progress bar starts: one line on stderr
     out = Path(args.out)
-    with step_bar("fit", total=1, quiet=args.quiet) as progress:
+    with stages("fit", total=1, quiet=args.quiet) as progress:
         result, steps, state = analysis.fit(add, only=only, progress=progress)
         progress.expect(1 + bool(args.plot))
         progress(f"write {out.name}")

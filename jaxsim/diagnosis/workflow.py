@@ -16,7 +16,7 @@ torque channel and is skipped, with its reason, without one; candidates are then
 effects fitted on the tracking channel (closed-loop replays: minutes, not seconds). Runs that
 allow no channel at all are refused by `diagnose` and `fit` (`ChannelError`).
 
-The long methods take `progress` (`jaxsim.diagnosis.steps.Steps`) and name their steps on it.
+The long methods take `progress` (`jaxsim.progress.Steps`) and name their steps on it.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from jaxsim.effects import REGISTRY
 from jaxsim.mechanics import Structure
 from jaxsim.model import EffectError, make_model
 
+from ..progress import NO_PROGRESS
 from .channels import Replay, channel_stats, channel_unit
 from .fitting import (
     MIN_EXCESS_EXPLAINED,
@@ -46,7 +47,6 @@ from .fitting import (
 )
 from .plan import ChannelError, plan_channels, prepared_columns
 from .signals import prepare
-from .steps import NO_PROGRESS
 from .tracking import TrackingReplay
 from .views import ChannelSamples, channel_views, worst_segments
 

@@ -27,6 +27,16 @@ axis rad reads m and N m reads N) and source; `make_model` compiles them in::
     coulomb_cos = { value = [0.1, 0.0, 0.0, 0.05], unit = "1", source = "estimate" }
 
 A configuration without an [effects] table is what it always was.
+
+A configuration may start from another and list only what differs::
+
+    base = "test_stand"                  # a shipped configuration, or a TOML path relative to this file
+    name = "test_stand_calibrated"
+    [controller]
+    position_gain = { value = 15.0, unit = "1/s", source = "identified: ..." }
+
+Each section's entries and each effect's parameters replace the base's key by key; the base's
+name and description are not inherited. The merged configuration is checked as one file.
 """
 
 from __future__ import annotations
@@ -130,7 +140,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 
 OPTIONAL_SECTIONS = ("transmission", "support", "cold_structure")
-TOP_LEVEL = {"name", "description", "axis", "source"}
+TOP_LEVEL = {"name", "description", "axis", "source", "base"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,6 +188,17 @@ class Config:
             for key, entry in entries.items():
                 yield section, key, entry.value, entry.unit, entry.source, SCHEMA[section][key].meaning
 
+    def effect_rows(self):
+        """('effects.NAME', key, value (a number or a tuple), unit, source, meaning) for every parameter of the
+        [effects.*] tables, for display."""
+        if not self.effects:
+            return
+        from .effects import REGISTRY
+
+        for name, entries in self.effects.items():
+            for key, entry in entries.items():
+                yield f"effects.{name}", key, entry.value, entry.unit, entry.source, REGISTRY[name].parameters[key].meaning
+
 
 def _configs_dir():
     return resources.files("jaxsim") / "configs"
@@ -193,7 +214,7 @@ def load_config(name_or_path: str | Path) -> Config:
     text_path = str(name_or_path)
     if text_path in list_configs():
         resource = _configs_dir() / f"{text_path}.toml"
-        return parse_config(resource.read_text(encoding="utf-8"), f"{text_path} ({resource})")
+        return parse_config(resource.read_text(encoding="utf-8"), f"{text_path} ({resource})")  # base: shipped
     path = Path(text_path)
     if not path.is_file():
         what = "is a directory, not a configuration" if path.is_dir() else "no such configuration"
@@ -206,7 +227,7 @@ def load_config(name_or_path: str | Path) -> Config:
         raise ConfigError(f"{path}: not a UTF-8 text (TOML) file: {exc.reason} at byte {exc.start}") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot be read: {exc.strerror or exc}") from None
-    return parse_config(text, str(path))
+    return parse_config(text, str(path), path.parent)
 
 
 def _did_you_mean(word: str, known) -> str:
@@ -235,10 +256,18 @@ def _check_value(where: str, key: Key, value: float) -> None:
         raise ConfigError(f"{where}: must lie in [0, 1] ({key.meaning}), got {value!r}")
 
 
-def parse_config(text: str, origin: str) -> Config:
-    """Parse and validate configuration TOML text; `origin` names it in errors."""
+def parse_config(text: str, origin: str, directory: Path | None = None) -> Config:
+    """Parse and validate configuration TOML text; `origin` names it in errors, `directory` is where a
+    `base` given as a relative path is looked for (default: the working directory)."""
+    raw = _toml(text, origin)
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{origin}: not a table")
+    return _parse_raw(raw, origin, directory)
+
+
+def _toml(text: str, origin: str) -> dict:
     try:
-        raw = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         # Quote the offending line, so the message names the key being written there.
         where = re.search(r"at line (\d+)", str(exc))
@@ -247,7 +276,51 @@ def parse_config(text: str, origin: str) -> Config:
         if where and 1 <= int(where.group(1)) <= len(lines):
             quoted = f"; line {where.group(1)}: {lines[int(where.group(1)) - 1].strip()[:120]}"
         raise ConfigError(f"{origin}: not valid TOML: {exc}{quoted}") from None
+
+
+def _with_base(raw: dict, origin: str, directory: Path | None, chain: tuple[str, ...]) -> dict:
+    """`raw` merged over its base's raw tables (recursively): sections and effects key by key."""
+    base = raw.pop("base")
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError(f"{origin}: top-level 'base' must name a configuration, got {base!r}")
+    if base in list_configs():
+        path = _configs_dir() / f"{base}.toml"
+        base_origin, base_dir = f"{base} ({path})", None
+    else:
+        path = Path(directory or ".") / base
+        if not path.is_file():
+            raise ConfigError(f"{origin}: base '{base}': no such configuration{_did_you_mean(base, list_configs())} "
+                              f"(shipped: {', '.join(list_configs())}; or a TOML path relative to this file)")
+        base_origin, base_dir = str(path), path.parent
+    if base_origin in chain:
+        raise ConfigError(f"{origin}: base '{base}' loops: {' -> '.join(chain + (base_origin,))}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{origin}: base '{base}' cannot be read: {exc}") from None
+    parent = dict(_toml(text, base_origin))
+    if "base" in parent:
+        parent = _with_base(parent, base_origin, base_dir, chain + (base_origin,))
+    for key in ("name", "description"):  # this file's own, or its default (the file name)
+        parent.pop(key, None)
+    merged = dict(parent)
+    for key, value in raw.items():
+        if key == "effects" and isinstance(value, dict) and isinstance(parent.get("effects"), dict):
+            merged["effects"] = {**parent["effects"]}
+            for name, table in value.items():
+                old = parent["effects"].get(name)
+                merged["effects"][name] = {**old, **table} if isinstance(old, dict) and isinstance(table, dict) else table
+        elif isinstance(value, dict) and isinstance(parent.get(key), dict):
+            merged[key] = {**parent[key], **value}
+        else:
+            merged[key] = value
+    return merged
+
+
+def _parse_raw(raw: dict, origin: str, directory: Path | None) -> Config:
     raw = dict(raw)
+    if "base" in raw:
+        raw = _with_base(raw, origin, directory, (origin,))
     raw_effects = raw.pop("effects", {})
     for key, value in raw.items():
         if key in SCHEMA and not isinstance(value, dict):

@@ -121,6 +121,7 @@ def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, 
         v=ref.omega + dot(mech.b, state.dp),
         theta_gear=ref.theta + dot(mech.gear, state.dq),
         theta_motor=mech.ratio * ref.theta + dot(mech.motor, state.dq),
+        v_motor=mech.ratio * ref.omega + dot(mech.motor, state.dp),
         mesh_twist=dot(mech.mesh, state.dq + 0.5 * h * state.dp),  # mid-step estimate
         tau_motor=tau_mean,
     )

@@ -22,6 +22,7 @@ from jax.extend.random import threefry_2x32
 
 from . import ARCSEC
 from .controller import ControllerState, controller_step, initial_controller_state
+from .effects import prepared
 from .fastmath import runtime_one, stored
 from .mechanics import dot
 from .metrics import REQUIREMENT_RMS_ARCSEC
@@ -211,7 +212,7 @@ class ClosedLoop:
     tracking replay, so a scenario gets the same numerics on every road."""
 
     def __init__(self, model, params, profile: str, profile_p: dict):
-        params = as_params(params)
+        params = prepared(model, as_params(params))  # effects' per-scenario tables, once
         self.model, self.params, self.profile = model, params, profile
         self.raw_profile_p = profile_p
         self.profile_p = prepare(profile, profile_p)  # track constants once, not per substep

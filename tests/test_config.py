@@ -22,7 +22,7 @@ from jaxsim.model import make_model
 from jaxsim.profiles import PROFILES, profile_params
 from jaxsim.simulate import simulate
 
-SHIPPED = ["emps", "micado", "test_stand"]
+SHIPPED = ["emps", "micado", "micado_calibrated", "test_stand", "test_stand_calibrated"]
 
 
 # --- shipped configurations ---------------------------------------------------------------
@@ -265,3 +265,55 @@ def test_emps_follows_the_measured_closed_loop(monkeypatch):
     rms_meas = np.sqrt(np.mean(error_meas**2))
     assert rms_meas > 1e-4  # the data move
     assert np.sqrt(np.mean((error_sim - error_meas) ** 2)) < 0.1 * rms_meas
+
+
+# --- a configuration built on another (top-level `base`) ------------------------------------------
+
+def test_calibrated_configurations_are_their_base_with_the_listed_changes():
+    # Oracle: the base file's values and the derived file's own tables (read as plain TOML).
+    import tomllib
+
+    from jaxsim.config import _configs_dir
+
+    for name, base in (("test_stand_calibrated", "test_stand"), ("micado_calibrated", "micado")):
+        own = tomllib.loads((_configs_dir() / f"{name}.toml").read_text())
+        derived, parent = load_config(name), load_config(base)
+        assert derived.name == name and derived.description != parent.description
+        for section, entries in parent.sections.items():
+            for key, entry in entries.items():
+                expected = own.get(section, {}).get(key, {}).get("value", entry.value)
+                assert derived.value(section, key) == expected, (name, section, key)
+        assert set(derived.effects) == set(own["effects"]) and not parent.effects
+        for effect, table in own["effects"].items():
+            for key, item in table.items():
+                value = derived.effects[effect][key].value
+                assert (list(value) if isinstance(value, tuple) else value) == item["value"]
+                assert derived.effects[effect][key].source == item["source"]
+
+
+def test_a_user_file_may_start_from_a_shipped_one_or_a_file_beside_it(tmp_path):
+    (tmp_path / "a.toml").write_text('base = "test_stand"\nname = "a"\n'
+                                     '[load]\ninertia = { value = 400.0, unit = "kg m^2", source = "mine" }\n'
+                                     '[effects.backlash]\nwidth = { value = 1e-5, unit = "rad", source = "mine" }\n')
+    (tmp_path / "b.toml").write_text('base = "a.toml"\n[effects.backlash]\n'
+                                     'initial_contact = { value = -1.0, unit = "1", source = "b" }\n')
+    b = load_config(tmp_path / "b.toml")
+    assert b.name == "b"  # its own (the file name), not the base's
+    assert b.value("load", "inertia") == 400.0 and b.value("motor", "inertia") == 2.05e-4
+    assert b.effects["backlash"]["width"].value == 1e-5 and b.effects["backlash"]["initial_contact"].value == -1.0
+    assert b.value("load", "inertia") == 400.0
+    model, params = make_model(b)
+    assert model.effects == ("backlash",) and float(params.effects["backlash"]["width"]) == 1e-5
+
+
+@pytest.mark.parametrize("text, message", [
+    ('base = "test_stnd"\n', "base 'test_stnd': no such configuration; did you mean 'test_stand'?"),
+    ('base = 3\n', "top-level 'base' must name a configuration"),
+    ('base = "loop.toml"\n', "loops"),
+    ('base = "test_stand"\n[load]\ninertia = { value = -1.0, unit = "kg m^2", source = "x" }\n', "load.inertia"),
+])
+def test_a_bad_base_is_refused_naming_it(tmp_path, text, message):
+    path = tmp_path / "loop.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        load_config(path)

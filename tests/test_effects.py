@@ -33,6 +33,9 @@ ACTIVE = {
     "motor_cogging": {"amplitude": [0.02, 0.005]},
     "encoder_error": {"cos": [2.0 * ARCSEC, 0.0, 0.0, 0.5 * ARCSEC], "sin": [0.0, 1.0 * ARCSEC, 0.0, 0.0]},
     "friction_scale": {"factor": 2.0},
+    "harmonic_drive_friction": {"coulomb": 0.1, "viscous": 1e-3},
+    "transmission_error": {"amplitude": [1.4e-4, 2e-5], "phase": [0.2, 0.0]},  # ~1 arcmin ptv at the HD output
+    "random_friction": {"amplitude": 0.2, "correlation_length": 0.01, "seed": 3},
 }
 N_TICKS = SHORT_TICKS
 PROFILE = SHORT_PROFILE

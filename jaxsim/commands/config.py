@@ -46,8 +46,10 @@ def _structure(config) -> str:
     return f"{n_dof} DOF {config.axis}: " + ", ".join(bodies)
 
 
-def format_value(value: float) -> str:
-    """Up to 10 significant digits; whole numbers without a decimal point."""
+def format_value(value) -> str:
+    """Up to 10 significant digits; whole numbers without a decimal point; a list as [a, b, ...]."""
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(f"{v:.10g}" for v in value) + "]"
     return f"{value:.10g}"
 
 
@@ -66,7 +68,7 @@ def _show(args, out) -> int:
     from jaxsim.config import load_config
 
     config = load_config(args.config)
-    rows = list(config.rows())
+    rows = list(config.rows()) + list(config.effect_rows())
     if args.json:
         doc = {
             "name": config.name,
@@ -75,7 +77,8 @@ def _show(args, out) -> int:
             "structure": _structure(config),
             "path": config.path,
             "parameters": [
-                {"section": s, "key": k, "value": v, "unit": u, "source": src, "meaning": meaning}
+                {"section": s, "key": k, "value": list(v) if isinstance(v, tuple) else v, "unit": u, "source": src,
+                 "meaning": meaning}
                 for s, k, v, u, src, meaning in rows
             ],
         }

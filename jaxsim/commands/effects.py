@@ -44,5 +44,5 @@ def run(args) -> int:
             default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
             lo, hi = spec.bounds
             bounds = "" if (lo, hi) == (-math.inf, math.inf) else f"  (range [{lo:g}, {hi:g}] {spec.unit})"
-            print(f"    {key:<16} default {str(default):<28} [{spec.unit}]  {spec.meaning}{bounds}")
+            print(f"    {key:<18} default {str(default):<28} [{spec.unit}]  {spec.meaning}{bounds}")
     return 0

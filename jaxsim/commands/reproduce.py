@@ -6,7 +6,8 @@ Reproductions:
   stribeck            steady-state friction from constant-velocity runs, identified back (Fig. 117, Table 23)
   frequency-response  the test stand's Bode plot from a simulated chirp, fitted 1/(J s^2 + d s),
                       eigenfrequencies, the linearised model's Bode (6.3.2, Fig. 118)
-  positioning         the sine-velocity positioning test with backlash (6.3.3, Fig. 121)
+  positioning         the sine-velocity positioning test (6.3.3, Fig. 121): the seed's measurement, the
+                      nominal test_stand and test_stand_calibrated, and what closes the gap
   friction-x4         the same test with friction raised in steps up to 4x (6.3.3.1, Fig. 122)
   drive-sizing        App. A's motor torque estimate from the configuration
   all                 every one of them, and (with --markdown) the collected page
@@ -33,7 +34,10 @@ def add_arguments(p):
     p.add_argument("--out", default="out/reproductions", metavar="DIR",
                    help="folder for the figures (default out/reproductions)")
     p.add_argument("--quick", action="store_true", help="fewer/shorter runs (for tests); numbers less precise")
-    p.add_argument("--json", action="store_true", help="print the rows as JSON instead of tables")
+    p.add_argument("--json", action="store_true",
+                   help="print JSON instead of tables: one object per reproduction (name, title, reference: where "
+                        "in the seed, rows, figures, and its own figures: positioning adds seed, nominal, "
+                        "calibrated with rms_arcsec and start_peak_arcsec); 'all' prints a list of them")
     p.add_argument("--markdown", metavar="FILE.md", help="also write a markdown page with the tables and figures")
 
 
@@ -63,9 +67,10 @@ def run(args) -> int:
                 bar.write("\n".join(text), file=sys.stdout)
             bar.advance(1)
     if args.json:
-        print(json.dumps([{"name": r.name, "seed": r.seed_reference,
-                           "rows": [vars(row) for row in r.rows], "figures": [str(f) for f in r.figures]}
-                          for r in results], indent=1, default=float))
+        docs = [{"name": r.name, "title": r.title, "reference": r.seed_reference,
+                 "rows": [vars(row) for row in r.rows], "figures": [str(f) for f in r.figures], **r.summary}
+                for r in results]
+        print(json.dumps(docs if args.name == "all" else docs[0], indent=1, default=float))
     if args.markdown:
         write_markdown(Path(args.markdown), results)
     return 0
@@ -90,6 +95,8 @@ def write_markdown(path: Path, results) -> None:
             verdict = "–" if row.passed is None else ("pass" if row.passed else "**FAIL**")
             lines.append(f"| {row.quantity} | {fmt(row.ours)} | {fmt(row.seed)} | {row.unit} | {row.tolerance} | {verdict} |")
         lines.append("")
+        if r.markdown:
+            lines += [*r.markdown, ""]
         for fig in r.figures:
             rel = os.path.relpath(fig, path.parent)
             lines += [f"![{r.name}]({rel})", ""]

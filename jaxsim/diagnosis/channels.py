@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsim.effects import Active, EffectContext, MeshReplay
+from jaxsim.effects import Active, EffectContext, MeshReplay, prepared
 from jaxsim.friction import BristleStep, stribeck_level
 from jaxsim.mechanics import build_mechanics
 
@@ -129,6 +129,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     dtype = mech.M.dtype
     gc = st.index("GC")
     theta, v, a, tau = data["theta"], data["v"], data["a"], data["tau"]
+    params = prepared(model, params)
     active = Active(model, params)
     # Effects with a mesh law of their own replay the twist along the measured angles (motor encoder needed).
     mesh_laws = active.with_hook("replay_mesh") if st.has_transmission and has_motor else ()
@@ -150,7 +151,8 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
         k_mesh = jnp.asarray(1.0, dtype)
         t_lin = jnp.zeros_like(tau)
     theta_motor = data["theta_motor"] if has_motor else mech.ratio * theta
-    ctx = EffectContext(t=data["t"], theta=theta, v=v, theta_gear=theta, theta_motor=theta_motor,
+    v_motor = data["vm"] if has_motor else mech.ratio * v
+    ctx = EffectContext(t=data["t"], theta=theta, v=v, theta_gear=theta, theta_motor=theta_motor, v_motor=v_motor,
                         mesh_twist=jnp.zeros_like(theta), tau_motor=tau)
     levels, f, e, t_mesh = jax.vmap(
         lambda c, tl: _sample_terms(active, params, mech, st.has_transmission, c, tl, k_mesh, e1, mesh_laws))(ctx, t_lin)

@@ -219,6 +219,13 @@ class Analysis:
                 if not lay:
                     continue
                 progress(f"round {round_}: {name} ({', '.join(scoring)})")
+                # An effect whose torque trades with the base's (one that changes the friction levels, or says
+                # Effect.fit_with_base) is scored with the base refitted beside it, on every channel: the base
+                # refit has already absorbed part of it, and against that distorted base a more flexible effect
+                # would win by fitting the distortion. Its score counts the base's parameters too (a refit of the
+                # base on the kinematic channel would otherwise be a free gain credited to the effect).
+                if _with_base(name):
+                    lay = layout_base + lay
                 st = self.fitter.fit(current.params, lay, reference=current, max_iter=6, progress=progress)
                 k = int(st.x.size)
                 score = bic_score(current, st, k)
@@ -231,7 +238,8 @@ class Analysis:
                 round_scores[name] = {"effect": name, "channel": channel, "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
                                       "score": score, "significant": False,
-                                      "params": {k2.split(".", 1)[1]: v["value"] for k2, v in rep.items()}}
+                                      "params": {k2.split(".", 1)[1]: v["value"] for k2, v in rep.items()
+                                                 if k2.split(".", 1)[0] == name}}
             for name, entry in round_scores.items():
                 if name not in scored or not scored[name]["significant"]:
                     scored[name] = entry
@@ -350,6 +358,12 @@ class Analysis:
     def _with_units(self, report: dict) -> dict:
         """parameter_report entries with their unit on this configuration's axis."""
         return {label: {**entry, "unit": parameter_unit(label, self.axis)} for label, entry in report.items()}
+
+
+def _with_base(name: str) -> bool:
+    """Whether candidate `name` is fitted with the base beside it (see Analysis.diagnose)."""
+    effect = REGISTRY[name]
+    return effect.fit_with_base or "friction_levels" in effect.hooks()
 
 
 def parameter_unit(label: str, axis: str) -> str:

@@ -12,16 +12,19 @@ tests parametrised over `REGISTRY` pick it up.
 
 from __future__ import annotations
 
-from .active import Active
+from .active import Active, prepared
 from .backlash import Backlash
 from .base import Effect, EffectContext, MeshReplay, Param
 from .encoder_error import EncoderError
 from .friction_asymmetry import FrictionAsymmetry
 from .friction_scale import FrictionScale
+from .harmonic_drive_friction import HarmonicDriveFriction
 from .mesh_ripple import MeshRipple
 from .motor_cogging import MotorCogging
 from .position_friction import PositionFriction
+from .random_friction import RandomFriction
 from .registry import REGISTRY, register, unregister
+from .transmission_error import TransmissionError
 
 register(PositionFriction())
 register(FrictionAsymmetry())
@@ -30,5 +33,8 @@ register(MeshRipple())
 register(MotorCogging())
 register(EncoderError())
 register(FrictionScale())
+register(HarmonicDriveFriction())
+register(TransmissionError())
+register(RandomFriction())
 
-__all__ = ["REGISTRY", "Active", "Effect", "EffectContext", "MeshReplay", "Param", "register", "unregister"]
+__all__ = ["REGISTRY", "Active", "Effect", "EffectContext", "MeshReplay", "Param", "prepared", "register", "unregister"]

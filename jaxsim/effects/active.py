@@ -19,6 +19,22 @@ from .parameters import EffectError
 from .registry import REGISTRY
 
 
+def prepared(model, params):
+    """`params` with each effect's per-scenario constants added (`Effect.prepare`: a random field's table),
+    once per scenario before a time loop (jaxsim.simulate.ClosedLoop, the diagnosis replay) so that
+    the hooks inside the loop only interpolate; a tree without such effects is returned as it is."""
+    from ..params import as_params
+
+    names = [n for n in model.effects if "prepare" in REGISTRY[n].hooks()]
+    if not names:
+        return params
+    params = as_params(params)
+    effects = dict(params.effects)
+    for n in names:
+        effects[n] = REGISTRY[n].prepare(effects[n])
+    return params.replace(effects=effects)
+
+
 class Active:
     def __init__(self, model, params):
         """The effects of `model` (names in the registry), with their parameters from `params["effects"]`."""

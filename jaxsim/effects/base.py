@@ -11,6 +11,8 @@ parameters), each hook a pure function of one scenario:
     initial_offset(p, params, mech) -> (n,)     initial body angles (e.g. which flank a gap starts on)
     replay_mesh(p, mech, mesh)      -> rad      mesh twist along a measured motion (diagnosis; a mesh
                                                 nonlinearity such as backlash's dead zone)
+    prepare(p)                      -> p        per-scenario constants (a random field's table), computed
+                                                once before the time loop (`jaxsim.effects.prepared`)
 
 How the diagnosis fits the effect is declared beside its parameters: `fit_free` (fitted
 directly), `fit_polar` ((amplitude, phase) pairs fitted as u = A cos, w = A sin) and
@@ -19,7 +21,9 @@ that is not in a polar pair (jaxsim.diagnosis.candidates).
 
 `friction_levels` runs at every plant substep, or, for an effect with `levels_per_tick =
 True` (its levels depend on angles and time only, and multiply), once per controller period.
-`ctx` is an `EffectContext` (angles absolute, velocities, time). Effects that need
+`ctx` is an `EffectContext` (angles absolute, velocities, time).
+An effect whose fit must move the configuration's friction and inertia with it (its torque
+trades with theirs, as Harmonic Drive friction does with the bearing's) says `fit_with_base`. Effects that need
 a part of the drive train (backlash needs the pinion/gear mesh) say so in
 `requires`, and configurations without it are refused when the effect is added.
 """
@@ -78,6 +82,7 @@ class EffectContext(NamedTuple):
     v: Any  # bearing relative velocity, rad/s
     theta_gear: Any  # gear wheel (inner ring) angle, rad, absolute
     theta_motor: Any  # motor shaft angle, rad, absolute
+    v_motor: Any  # motor shaft velocity, rad/s
     mesh_twist: Any  # pinion/gear twist at mid-step, rad at the HD output
     tau_motor: Any  # motor torque over the step, N m
 
@@ -98,6 +103,8 @@ class Effect:
     # and (amplitude, phase) pairs fitted in polar form.
     fit_free: ClassVar[tuple[str, ...] | None] = None
     fit_polar: ClassVar[tuple[tuple[str, str], ...] | None] = None
+    # True: when scored as a candidate, the base (friction, load inertia) is refitted with the effect.
+    fit_with_base: ClassVar[bool] = False
 
     def default_params(self) -> dict:
         return {k: jnp.asarray(spec.default, dtype=float) for k, spec in self.parameters.items()}
@@ -125,6 +132,12 @@ class Effect:
         in the replay it then acts through that twist, not through its `force`."""
         return None
 
+    def prepare(self, p: dict) -> dict:
+        """The parameters with per-scenario constants added (e.g. a table the hooks interpolate), computed
+        once per scenario before the time loop (`jaxsim.effects.prepared`); hooks must also work on the
+        unprepared parameters (computing the constant themselves)."""
+        return p
+
     def diagnosis_overrides(self, t_max: float) -> dict:
         """Shape-setting parameter values for fitting the effect to runs of up to `t_max` s."""
         return {}
@@ -134,7 +147,7 @@ class Effect:
         return {name for name in HOOKS if getattr(type(self), name) is not getattr(Effect, name)}
 
 
-HOOKS = ("friction_levels", "force", "encoder_error", "initial_offset", "replay_mesh")
+HOOKS = ("friction_levels", "force", "encoder_error", "initial_offset", "replay_mesh", "prepare")
 
 
 def same_length(p: dict, *keys: str) -> str | None:

@@ -33,6 +33,8 @@ class Result:
     rows: list[Row]
     figures: list[Path]
     notes: str = ""
+    summary: dict = dataclasses.field(default_factory=dict)  # a reproduction's own figures, merged into its --json
+    markdown: list[str] = dataclasses.field(default_factory=list)  # more of the page, after the table (lines)
 
     def table(self) -> str:
         head = f"{'quantity':<46} {'ours':>14} {'seed':>14} {'unit':<10} {'comparison':<22} result"

@@ -99,11 +99,40 @@ def compute(quick: bool = False) -> dict:
     out["peak_hd"] = float(f[band][np.argmax(ratio[band])])
     band = (f > 5) & (f < 20)
     out["peak_stick"] = float(f[band][np.argmax(np.abs(out["H_stick"][band]))])
+    out.update(low_mode(model, params))
     for key, H, L in (("slide", out["H_slide"], out["L_slide_at_f"]), ("stick", out["H_stick"], out["L_stick_at_f"])):
         e = H / L
         out[f"dev_db_{key}"] = float(np.max(np.abs(20 * np.log10(np.abs(e)))))
         out[f"dev_deg_{key}"] = float(np.max(np.abs(np.rad2deg(np.angle(e)))))
     return out
+
+
+def low_mode(model, params) -> dict:
+    """What would put a mode at the seed's 9 Hz, from the linearised plant (jaxsim.linear.eigenfrequencies):
+    the HD stiffness that brings the stick regime's lowest mode to 9 Hz, and the sliding HD mode it then
+    gives; the stick mode at a bristle stiffness 10 and 100 times lower (it is not the bristles' mode); the
+    modes of the calibrated configuration."""
+    from scipy.optimize import brentq
+
+    from jaxsim.config import load_config
+    from jaxsim.linear import eigenfrequencies
+    from jaxsim.model import make_model
+
+    def varied(section, **values):
+        return params.replace(**{section: {**params[section], **values}})
+
+    target = SEED_MODES["support structure"]
+    k0 = float(params["transmission"]["stiffness"])
+    k9 = brentq(lambda k: eigenfrequencies(model, varied("transmission", stiffness=k), "stick")[0] - target,
+                0.1 * k0, k0, xtol=1.0)
+    sigma0 = float(params["friction"]["bristle_stiffness"])
+    cal_model, cal_params = make_model(load_config("test_stand_calibrated"), noise=False)
+    return {"k_hd_9hz": k9,
+            "modes_slide_k9": eigenfrequencies(model, varied("transmission", stiffness=k9), "sliding"),
+            "stick_sigma0": {f: eigenfrequencies(model, varied("friction", bristle_stiffness=sigma0 * f), "stick")[0]
+                             for f in (0.1, 0.01)},
+            "calibrated_stick": eigenfrequencies(cal_model, cal_params, "stick"),
+            "calibrated_slide": eigenfrequencies(cal_model, cal_params, "sliding")}
 
 
 def run(out_dir: Path, quick: bool = False) -> Result:
@@ -136,6 +165,14 @@ def run(out_dir: Path, quick: bool = False) -> Result:
         Row("pre-sliding (stick) modes", " / ".join(f"{x:.3g}" for x in r["modes_stick"]), "9 / 30", "Hz",
             "info: other regime", None),
         Row("  lowest peak of the simulated pre-sliding FRF", r["peak_stick"], "–", "Hz", "–", None),
+        Row("  stick mode with sigma0 / 10, / 100 (not the bristles' mode)",
+            " / ".join(f"{x:.3g}" for x in r["stick_sigma0"].values()), "–", "Hz", "info", None),
+        Row("k_HD for a 9 Hz lowest stick mode (catalogue K3 5.7e4)", r["k_hd_9hz"], "–", "N m/rad", "info", None),
+        Row("  its sliding modes (HD, support)", " / ".join(f"{x:.3g}" for x in r["modes_slide_k9"]), "30 / 9",
+            "Hz", "info: HD mode leaves 30", None),
+        Row("test_stand_calibrated: stick / sliding modes", " / ".join(f"{x:.3g}" for x in r["calibrated_stick"])
+            + " ; " + " / ".join(f"{x:.3g}" for x in r["calibrated_slide"]), "9 / 30", "Hz",
+            "info: linear part unchanged", None),
         Row("sim vs linear_plant FRF, sliding, 0.1-100 Hz", r["dev_db_slide"], "–", "dB (max)", "<= 0.5 dB",
             r["dev_db_slide"] <= 0.5),
         Row("  phase", r["dev_deg_slide"], "–", "deg (max)", "<= 3 deg", r["dev_deg_slide"] <= 3.0),

@@ -231,14 +231,16 @@ class Fitter:
             return np.concatenate(self.tracking.reduce(self.tracking.measured()))
         return np.concatenate(self.replay.reduce(np.concatenate(self.replay.measured_full(channel, params)), channel))
 
-    def _weighted(self, pred, jac, params, weights, channels):
+    def _weighted(self, pred, jac, measured, weights, channels):
+        """The weighted, decimated residuals (and Jacobian rows) of `channels`; `measured`: channel -> the
+        full-rate measured samples (`measured_full`, concatenated: the same for every step of a fit)."""
         rows, jrows = [], []
         for ch in self.replay.channels():
             if ch not in channels:
                 continue
             k = PREDICTION_INDEX[ch]
-            meas = np.concatenate(self.replay.measured_full(ch, params))
-            both = np.column_stack([meas - np.asarray(pred[k])] + ([] if jac is None else [-np.asarray(jac[k])]))
+            both = np.column_stack([measured[ch] - np.asarray(pred[k])]
+                                   + ([] if jac is None else [-np.asarray(jac[k])]))
             red = np.concatenate(self.replay.reduce(both, ch)) * weights[ch]
             rows.append(red[:, 0])
             jrows.append(red[:, 1:])
@@ -278,12 +280,20 @@ class Fitter:
             # A trial's Jacobian comes in the same batch of replays while the batch has room (x.size + 2 sets).
             with_trial = x.size + 2 <= TRACKING_BATCH
         else:
-            with_trial = True
+            # A trial step is evaluated without its Jacobian (the replay alone costs a fraction of the forward-mode
+            # pass with one tangent per parameter): the Jacobian is computed where a step is accepted and the fit
+            # goes on, not at a converged or the last step (the covariance then takes the previous step's Jacobian).
+            with_trial = False
+            measured = {ch: np.concatenate(self.replay.measured_full(ch, params)) for ch in self.replay.channels()}
 
             def evaluate(x, jac=True):  # the Jacobian comes with the predictions (one pass, primal shared)
+                if not jac:
+                    pred = predict_channels(self.replay.model, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales),
+                                                                            params), data, self.replay.has_motor)
+                    return self._weighted(pred, None, measured, weights, channels)
                 args = (self.replay.model, layout, self.replay.has_motor, jnp.asarray(x), jnp.asarray(scales), params,
                         data)
-                return self._weighted(*_pred_and_jac(*args), params, weights, channels)
+                return self._weighted(*_pred_and_jac(*args), measured, weights, channels)
 
         r, J = evaluate(x)
         cost = float(r @ r)
@@ -305,12 +315,14 @@ class Fitter:
                     continue
                 x_new = x.copy()
                 x_new[act] += step
-                # Most trial steps are accepted: the replay's Jacobian comes with the trial.
+                # The tracking replay's Jacobian comes with the trial while its batch has room (with_trial).
                 r_new, J_new = evaluate(x_new, jac=with_trial)
                 cost_new = float(r_new @ r_new)
                 if np.isfinite(cost_new) and cost_new < cost:
                     rel = (cost - cost_new) / max(cost, 1e-300)
-                    x, r, J, cost = x_new, r_new, (J_new if J_new is not None else evaluate(x_new)[1]), cost_new
+                    if J_new is None and rel >= 1e-5 and it + 1 < max_iter:
+                        J_new = evaluate(x_new)[1]  # the fit goes on from here
+                    x, r, J, cost = x_new, r_new, (J_new if J_new is not None else J), cost_new
                     lam = max(lam / 10, 1e-9)
                     improved = True
                     break

@@ -27,8 +27,8 @@ from .base import Effect, Param, periodic_interp
 
 TABLE_POINTS = 8192  # 0.77 mrad (0.044 deg) spacing
 MIN_CORRELATION = 4 * 2 * math.pi / TABLE_POINTS  # rad: a correlation length the table resolves (4 points)
-DIAGNOSIS_HARMONICS = 24  # harmonics of the realisation the diagnosis fits
-DIAGNOSIS_CORRELATION = 0.1  # rad: their spectral weights (w_24 / w_1 = exp(-2.9)), covering l >~ 0.1 rad
+DIAGNOSIS_HARMONICS = 16  # harmonics of the realisation the diagnosis fits
+DIAGNOSIS_CORRELATION = 0.15  # rad: their spectral weights (w_16 / w_1 = exp(-2.9)), covering l >~ 0.15 rad
 DIAGNOSIS_AMPLITUDE = 0.05  # the rms the fitted deviates are scaled by (any; they absorb it)
 
 

@@ -32,6 +32,9 @@ RMS_BAND = (0.9, 2.0)  # arcsec: the calibrated stand must land here (issue 15)
 PEAK_BAND = (10.0, 30.0)  # arcsec
 NOMINAL, CALIBRATED = "test_stand", "test_stand_calibrated"
 REALISATIONS = 8  # random-friction seeds 0..7 for the spread
+TE_CATALOGUE = 1.45e-4  # rad at the HD output: test_stand_calibrated's transmission error (~1 arcmin ptv)
+ALT_TE = "alternative: 3x the transmission error, no random friction"
+ALT_RF = "alternative: random friction 0.27, no transmission error"
 
 
 def run_test(effects=None, duration=120.0, seed=0, config=NOMINAL):
@@ -107,6 +110,11 @@ def ablations() -> dict:
         "with test_stand's gains": _gains_of(NOMINAL),
         "with its gains only, no effect": _no_effect,
         "with test_stand's gains, no effect (= nominal)": lambda p: _gains_of(NOMINAL)(_no_effect(p)),
+        # Alternatives the seed's one rms cannot tell apart from the calibration: all of it from one source.
+        ALT_TE: lambda p: _effect("random_friction", amplitude=0.0)(
+            _effect("transmission_error", amplitude=np.array([3 * TE_CATALOGUE, 0.0]))(p)),
+        ALT_RF: lambda p: _effect("random_friction", amplitude=0.27)(
+            _effect("transmission_error", amplitude=np.zeros(2))(p)),
     }
 
 
@@ -239,6 +247,13 @@ def gap_table(s: dict) -> list[str]:
         "regime's drive mode (the motor and HD inertia on the HD and support springs, the bearing held by its "
         "bristles; not the bristles' own mode). A 9 Hz stick mode needs a softer HD (the frequency-response rows) "
         "and moves the sliding HD mode away from the seed's 30 Hz; the seed's data cannot decide |",
+        "",
+        "The seed's one rms cannot apportion the broadband error between its two sources. The transmission error "
+        f"alone at 3 times the catalogue figure gives {a[ALT_TE]['rms_arcsec']:.3g} arcsec, the random friction "
+        f"alone (rms 0.27) {a[ALT_RF]['rms_arcsec']:.3g} arcsec, against the calibration's "
+        f"{cal['rms_arcsec']:.3g}. A measurement at two bearing speeds would separate them: the transmission "
+        "error's frequency is twice the motor speed, the random friction's the bearing speed over the correlation "
+        "length. The start peak is the slower loops' doing in every variant.",
     ]
 
 

@@ -56,6 +56,7 @@ INPUTS = {
     "typo.toml": TYPO,
     "negative.toml": NEGATIVE,
     "section.toml": TEST_STAND.replace("[motor]", "[motr]", 1),
+    "basetypo.toml": 'base = "test_stnad"\n',
     "afile": "a plain file where a directory is expected\n",
     "full/keep.txt": "an existing non-empty directory\n",
     "mini.toml": 'name = "mini"\nn = 16\n',
@@ -181,6 +182,8 @@ CASES = [
     case("config-show-bad-toml", "config show bad.toml", ("bad.toml", "not valid TOML", "line 2"), "bad.toml"),
     case("config-show-key-typo", "config show typo.toml", ("motor.inerta", "did you mean 'inertia'"), "typo.toml"),
     case("config-show-section-typo", "config show section.toml", ("[motr]", "did you mean 'motor'"), "section.toml"),
+    case("config-show-base-typo", "config show basetypo.toml", ("base 'test_stnad'", "did you mean 'test_stand'"),
+         "basetypo.toml"),
     case("config-show-negative-value", "config show negative.toml", ("load.inertia", "must be > 0"), "negative.toml"),
     case("config-show-not-a-configuration", "config show empty.csv", ("empty.csv", "missing section"), "empty.csv"),
     # effects

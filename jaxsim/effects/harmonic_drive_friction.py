@@ -40,10 +40,11 @@ def coulomb_for_efficiency(eta: float, output_torque: float) -> float:
 
 def efficiency(coulomb: float, viscous: float, output_torque: float, omega_motor: float,
                smoothing_velocity: float) -> float:
-    """Closed form: the efficiency at a steady motor speed `omega_motor` (rad/s) delivering `output_torque`
-    (N m, motor-referred), T_out / (T_out + T_HD)."""
-    loss = coulomb * math.tanh(omega_motor / smoothing_velocity) + viscous * omega_motor
-    return output_torque / (output_torque + loss)
+    """Closed form: the efficiency at a steady motor speed `omega_motor` (rad/s, either sign) delivering
+    `output_torque` (N m, motor-referred), |T_out| / (|T_out| + |T_HD|), the drive motoring."""
+    w = abs(omega_motor)
+    loss = coulomb * math.tanh(w / smoothing_velocity) + viscous * w
+    return abs(output_torque) / (abs(output_torque) + loss)
 
 
 class HarmonicDriveFriction(Effect):

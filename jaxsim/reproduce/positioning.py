@@ -203,7 +203,9 @@ def run(out_dir: Path, quick: bool = False) -> Result:
              "loop crosses the gap while the bearing still sticks. The rms after the start comes from the "
              "transmission error and the random friction, which the slower loops reject less. The gains and "
              "the random friction's level are identified from the two seed numbers, so the match itself is not "
-             "evidence. The evidence is that every value is plausible and sourced (docs/reproductions.md).")
+             "evidence. The evidence is that every value is plausible and sourced (derot config show "
+             "test_stand_calibrated). The calibrated stand's PtV after the start exceeds the 6 arcsec requirement; "
+             "the seed reports only the rms. The seed's trace is a figure, not data: it is drawn as its two numbers.")
     return Result(NAME, TITLE, SEED, rows, [path], notes, summary=s, markdown=gap_table(s))
 
 

@@ -231,9 +231,11 @@ def test_random_field_variance_correlation_and_mean(field):
 
 def test_random_field_is_deterministic_in_the_seed():
     p = _field_params(0.05)
-    a, b, c = (np.asarray(REGISTRY["random_friction"].table({**p, "seed": jnp.asarray(s)})) for s in (5.0, 5.0, 6.0))
+    a, b, c, d = (np.asarray(REGISTRY["random_friction"].table({**p, "seed": jnp.asarray(s)}))
+                  for s in (5.0, 5.0, 6.0, 5.9))
     np.testing.assert_array_equal(a, b)
     assert np.max(np.abs(a - c)) > FIELD_AMPLITUDE
+    np.testing.assert_array_equal(a, d)  # the whole part picks the realisation: a campaign sweeps it as a range
 
 
 # ------------------------------------------------------------ random friction: the plant applies it

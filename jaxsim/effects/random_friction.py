@@ -47,8 +47,8 @@ class RandomFriction(Effect):
         "amplitude": Param(0.0, "1", "rms A of the relative level variation of Fc and Fs", (0.0, math.inf)),
         "correlation_length": Param(0.05, "rad", "correlation length l along the raceway angle",
                                     (MIN_CORRELATION, math.inf)),
-        "seed": Param(0.0, "1", "which realisation (an integer; ignored when deviates are given)",
-                      (0.0, 2.0**31 - 1)),
+        "seed": Param(0.0, "1", "which realisation: its whole part (a campaign may sweep it as a range); "
+                                "ignored when deviates are given", (0.0, 2.0**31 - 1)),
         "deviates_cos": Param((), "1", "standard normal deviates xi_k, k = 1..K, of a given realisation "
                                        "(empty: drawn from seed)"),
         "deviates_sin": Param((), "1", "the same for eta_k (as many as deviates_cos)"),
@@ -61,8 +61,6 @@ class RandomFriction(Effect):
             return "deviates_cos and deviates_sin must have the same length"
         if p["deviates_cos"].shape[-1] >= TABLE_POINTS // 2:
             return f"at most {TABLE_POINTS // 2 - 1} deviates"
-        if p["seed"] != jnp.round(p["seed"]):
-            return "seed must be an integer"
         return None
 
     def diagnosis_overrides(self, t_max):
@@ -81,7 +79,7 @@ class RandomFriction(Effect):
             xi = jnp.concatenate([p["deviates_cos"].astype(dtype), pad])
             eta = jnp.concatenate([p["deviates_sin"].astype(dtype), pad])
         else:
-            key = jax.random.PRNGKey(jnp.asarray(p["seed"]).astype(jnp.uint32))
+            key = jax.random.PRNGKey(jnp.asarray(p["seed"]).astype(jnp.uint32))  # the whole part (seed >= 0)
             xi, eta = jax.random.normal(key, (2, n_k), dtype)
         scale = amplitude * jnp.sqrt(spectral_weights(p["correlation_length"], dtype))
         # irfft: x_j = (1/S) [X_0 + 2 sum_k Re(X_k e^{2 pi i k j / S}) + X_{S/2} (-1)^j]; X_k = (S/2) c (xi - i eta)

@@ -112,10 +112,12 @@ def initial_state(model, params: dict) -> PlantState:
     return PlantState(dq=dq, dp=jnp.zeros(n, dtype), z=zero, tau=zero)
 
 
-def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, t, tau_mean, h) -> EffectContext:
-    """What the effects see at the start of a step of length h."""
+def effect_context(model, params: dict, integ: Integrator, state: PlantState, ref: Reference, t, tau_mean,
+                   h) -> EffectContext:
+    """What the effects see at the start of a step of length h; `mesh_twist` is the HD spring's (the geometric
+    twist plus the effects' mesh offsets, `Effect.mesh_offset`)."""
     mech = integ.mech
-    return EffectContext(
+    ctx = EffectContext(
         t=t,
         theta=ref.theta + dot(mech.b, state.dq),
         v=ref.omega + dot(mech.b, state.dp),
@@ -125,6 +127,10 @@ def effect_context(model, integ: Integrator, state: PlantState, ref: Reference, 
         mesh_twist=dot(mech.mesh, state.dq + 0.5 * h * state.dp),  # mid-step estimate
         tau_motor=tau_mean,
     )
+    active = Active(model, params)
+    if active.with_hook("mesh_offset"):
+        ctx = ctx._replace(mesh_twist=ctx.mesh_twist + active.mesh_offset(ctx))
+    return ctx
 
 
 def friction_levels(model, params: dict, ctx: EffectContext, tick_levels: dict | None = None) -> dict:
@@ -143,7 +149,7 @@ def tick_friction_levels(model, params: dict, integ: Integrator, state: PlantSta
     active = Active(model, params)
     if not active.has_per_tick_levels():
         return None
-    ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
+    ctx = effect_context(model, params, integ, state, ref, t, state.tau, 0.0)
     return active.friction_levels(ctx, params["friction"], per_tick=True)
 
 
@@ -170,7 +176,7 @@ def substep(model, params: dict, integ: Integrator, state: PlantState, tau_comma
     tau_mean = tau_command + (state.tau - tau_command) * integ.lag_phi
     tau_next = tau_command + (state.tau - tau_command) * integ.lag_exp
 
-    ctx = effect_context(model, integ, state, ref0, t, tau_mean, h)
+    ctx = effect_context(model, params, integ, state, ref0, t, tau_mean, h)
     force = Active(model, params).force(ctx, params, mech, mech.B * tau_mean)
     levels = friction_levels(model, params, ctx, tick_levels)
 
@@ -240,7 +246,7 @@ def measure(model, params: dict, integ: Integrator, state: PlantState, ref: Refe
     recomputed in each of the reading's many consumers)."""
     mech = integ.mech
     sensors = params["sensors"]
-    ctx = effect_context(model, integ, state, ref, t, state.tau, 0.0)
+    ctx = effect_context(model, params, integ, state, ref, t, state.tau, 0.0)
     bearing = dot(mech.b, state.dq)
     active = Active(model, params)
     if active.with_hook("encoder_error"):

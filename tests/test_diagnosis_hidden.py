@@ -106,6 +106,26 @@ def test_noise_floor_is_the_residual_of_the_true_model(data):
         assert stats.rms == pytest.approx(stats.noise_floor, rel=0.1), (channel, stats)
 
 
+def test_the_true_model_replays_a_transmission_error_through_backlash_to_the_floor():
+    """A kinematic offset in series with a mesh law: the transmission error shifts the spring side of the
+    backlash's dead zone, and inside the gap nothing is transmitted. The replay at the generator's true
+    parameters (friction, both effects) must leave only the noise. With the error applied as a force on the
+    geometric twist, which pushed through the gap, the plant and the replay disagreed: 10x the floor."""
+    hidden = {"transmission_error": {"amplitude": [1e-4, 0.0], "phase": [1.0, 0.0]},
+              "backlash": {"width": 5e-5, "initial_contact": -1.0}}
+    raw, truth = simulate_scenario(hidden, seed=3)
+    runs = as_runs(raw)
+    analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
+    params = analysis.nominal
+    effects = {**params.effects, **{n: {**params.effects[n], **{k: np.asarray(v) for k, v in p.items()}}
+                                    for n, p in truth["hidden_effects"].items()}}
+    params = params.replace(effects=effects, friction={
+        **params["friction"], **{k: np.asarray(v) for k, v in truth["friction_true"].items()}})
+    stats = analysis.step("truth", params, tracking=False).stats
+    for channel in ("torque", "kinematic"):
+        assert stats[channel].rms <= 1.2 * stats[channel].noise_floor, (channel, stats[channel])
+
+
 def test_demo_data_command_writes_runs_and_truth_apart(tmp_path, capsys):
     from jaxsim.cli import main
     from jaxsim.measurement import SPEC_COLUMNS, read_run

@@ -73,20 +73,24 @@ def _sample_terms(active: Active, params, mech, has_transmission, ctx, t_lin, k_
     def forces(ctx):
         return others.force(ctx, params, mech, zero_f)
 
+    # The effects' kinematic offsets of the HD spring's twist (Effect.mesh_offset): the spring carries
+    # k (geometric twist + offset); Active.force puts -k offset along the mesh into f, so t_mesh below is
+    # k x the geometric twist, and the contexts carry the spring-side twist.
+    offset = active.mesh_offset(ctx) if has_transmission else 0.0
     if has_transmission:
         twist = t_lin / k_mesh
         f = forces(ctx._replace(mesh_twist=twist))
         for _ in range(KINEMATIC_ITERATIONS if others else 0):
-            twist = (t_lin + f[e1]) / k_mesh
+            twist = (t_lin + f[e1]) / k_mesh + offset
             f = forces(ctx._replace(mesh_twist=twist))
         t_mesh = t_lin + f[e1]
-        ctx = ctx._replace(mesh_twist=t_mesh / k_mesh)
+        ctx = ctx._replace(mesh_twist=t_mesh / k_mesh + offset)
     else:
         t_mesh = jnp.zeros_like(t_lin)
         f = forces(ctx)
     levels = active.friction_levels(ctx, params["friction"])
     e = active.encoder_error(ctx, jnp.zeros_like(t_lin))
-    return levels, f, e, t_mesh
+    return levels, f, e, t_mesh, jnp.zeros_like(t_lin) + offset
 
 
 def _support_replay(params, friction, h, start, dtype):
@@ -154,7 +158,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     v_motor = data["vm"] if has_motor else mech.ratio * v
     ctx = EffectContext(t=data["t"], theta=theta, v=v, theta_gear=theta, theta_motor=theta_motor, v_motor=v_motor,
                         mesh_twist=jnp.zeros_like(theta), tau_motor=tau)
-    levels, f, e, t_mesh = jax.vmap(
+    levels, f, e, t_mesh, offset = jax.vmap(
         lambda c, tl: _sample_terms(active, params, mech, st.has_transmission, c, tl, k_mesh, e1, mesh_laws))(ctx, t_lin)
 
     # LuGre bristles along the measured velocity (exact update, rate frozen at the mean velocity of a step).
@@ -210,9 +214,11 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
         if mesh_laws:
             # Twist from the measured angles (up to the encoders' relative zero, which cancels).
             d_meas = theta_motor / n1 - n2 * (theta - e + theta_bf)
-            mesh = MeshReplay(t_mesh, d_meas, data["start"], data["start_index"], data["contact_index"],
-                              data["contact_sign"], k_mesh)
-            twist = active.replay_mesh(mech, mesh)
+            # The mesh law acts on the spring side: the spring's torque and twist (mesh offsets added back),
+            # its twist turned geometric again after.
+            mesh = MeshReplay(t_mesh + k_mesh * offset, d_meas + offset, data["start"], data["start_index"],
+                              data["contact_index"], data["contact_sign"], k_mesh)
+            twist = active.replay_mesh(mech, mesh) - offset
         if twist is None:
             twist = t_mesh / k_mesh
         kin_pred = theta_bf + twist / n2 - e

@@ -56,12 +56,24 @@ class Active:
         return out
 
     def force(self, ctx: EffectContext, params: dict, mech, start):
-        """`start` plus every effect's generalised force (n,)."""
+        """`start` plus every effect's generalised force (n,), and the linear HD spring's force on the mesh
+        offsets (`mesh_offset`): -k_HD offset along the mesh."""
         for effect, p in self._entries:
             f = effect.force(p, ctx, params, mech)
             if f is not None:
                 start = start + f
+        if self.with_hook("mesh_offset"):
+            start = start - mech.stiffness_mesh * self.mesh_offset(ctx) * mech.mesh
         return start
+
+    def mesh_offset(self, ctx: EffectContext):
+        """The sum of the effects' kinematic offsets of the HD spring's twist (rad at the HD output; 0.0: none)."""
+        total = 0.0
+        for effect, p in self._entries:
+            e = effect.mesh_offset(p, ctx)
+            if e is not None:
+                total = total + e
+        return total
 
     def friction_levels(self, ctx: EffectContext, levels: dict, per_tick: bool | None = None) -> dict:
         """`levels` through the effects' friction_levels hooks; `per_tick` True / False: only the effects

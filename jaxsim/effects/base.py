@@ -11,6 +11,8 @@ parameters), each hook a pure function of one scenario:
     initial_offset(p, params, mech) -> (n,)     initial body angles (e.g. which flank a gap starts on)
     replay_mesh(p, mech, mesh)      -> rad      mesh twist along a measured motion (diagnosis; a mesh
                                                 nonlinearity such as backlash's dead zone)
+    mesh_offset(p, ctx)             -> rad      kinematic offset of the HD spring's twist at the HD output (a
+                                                transmission error): the spring and a mesh law see twist + offset
     prepare(p)                      -> p        per-scenario constants (a random field's table), computed
                                                 once before the time loop (`jaxsim.effects.prepared`)
 
@@ -62,7 +64,8 @@ class MeshReplay(NamedTuple):
     """The mesh along a measured motion (diagnosis kinematic channel), at the HD output, per sample.
 
     t_mesh: the torque the mesh carries, from the measured motor torque and motion (N m);
-    d_meas: the twist from the measured angles, up to the encoders' relative zero (rad);
+    d_meas: the twist from the measured angles, up to the encoders' relative zero, plus the effects' mesh
+    offsets (`Effect.mesh_offset`): the spring side's twist (rad);
     start: 1.0 at the first sample of each run; start_index, contact_index: per run, its first
     sample and the first sample where the mesh carries torque; contact_sign: the sign of that
     torque (the flank a pinion resting in a gap first meets); k_mesh: the linear mesh stiffness."""
@@ -83,7 +86,7 @@ class EffectContext(NamedTuple):
     theta_gear: Any  # gear wheel (inner ring) angle, rad, absolute
     theta_motor: Any  # motor shaft angle, rad, absolute
     v_motor: Any  # motor shaft velocity, rad/s
-    mesh_twist: Any  # pinion/gear twist at mid-step, rad at the HD output
+    mesh_twist: Any  # HD spring's twist at mid-step (geometric twist + mesh offsets), rad at the HD output
     tau_motor: Any  # motor torque over the step, N m
 
 
@@ -126,6 +129,13 @@ class Effect:
         """Offset of the initial body angles dq, rad (n,), or None: state the effect starts in."""
         return None
 
+    def mesh_offset(self, p: dict, ctx: EffectContext):
+        """A kinematic offset of the HD spring's twist, rad at the HD output, or None: the flexspline's output
+        angle error of a transmission error. The spring (and a mesh law such as backlash's dead zone) acts on
+        the geometric twist plus the offsets; `Active.force` adds the linear spring's part, -k_HD offset along
+        the mesh, and the contexts carry the spring-side twist in `mesh_twist`."""
+        return None
+
     def replay_mesh(self, p: dict, mech, mesh: MeshReplay):
         """The mesh twist d (rad at the HD output) along a measured motion, or None: the linear
         compliance t_mesh / k_mesh. An effect that makes the mesh nonlinear returns its twist here;
@@ -147,7 +157,7 @@ class Effect:
         return {name for name in HOOKS if getattr(type(self), name) is not getattr(Effect, name)}
 
 
-HOOKS = ("friction_levels", "force", "encoder_error", "initial_offset", "replay_mesh", "prepare")
+HOOKS = ("friction_levels", "force", "encoder_error", "initial_offset", "replay_mesh", "mesh_offset", "prepare")
 
 
 def same_length(p: dict, *keys: str) -> str | None:

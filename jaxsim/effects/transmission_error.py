@@ -4,9 +4,10 @@
 
 The flexspline's output angle is theta_m / N1 + e: the error repeats twice per wave-generator
 (motor) turn, the elliptical wave generator's two lobes, with harmonics (Tuttle 1992, Taghirad 1995,
-cited by the seed in 5.2). It enters the drive train as an offset of the HD spring's twist,
+cited by the seed in 5.2). It enters the drive train as an offset of the HD spring's twist (`mesh_offset`),
     T_mesh = k_HD (theta_E1 + e - N2 theta_GC),
-so the generalised force is -k_HD e (e_E1 - N2 e_GC); the torque from the slope de/dtheta_m times
+so the generalised force is -k_HD e (e_E1 - N2 e_GC), and a mesh law (backlash's dead zone, in series
+with the spring) acts on the spring-side twist theta_E1 + e - N2 theta_GC; the torque from the slope de/dtheta_m times
 the mesh torque (the ratio's ripple, < 1e-3 of the mesh torque for A = 3e-4 rad) is left out.
 
 Size: Harmonic Drive catalogues give the transmission accuracy of the size-25 units at ratios >= 50 as
@@ -40,5 +41,5 @@ class TransmissionError(Effect):
         k = jnp.arange(1, p["amplitude"].shape[-1] + 1, dtype=jnp.result_type(theta_motor))
         return jnp.sum(p["amplitude"] * sincos(2.0 * k * theta_motor[..., None] + p["phase"])[0], axis=-1)
 
-    def force(self, p, ctx, params, mech):
-        return -mech.stiffness_mesh * self.error(p, ctx.theta_motor) * mech.mesh
+    def mesh_offset(self, p, ctx):
+        return self.error(p, ctx.theta_motor)  # Active.force adds -k_HD e along the mesh

@@ -214,7 +214,7 @@ def load_config(name_or_path: str | Path) -> Config:
     text_path = str(name_or_path)
     if text_path in list_configs():
         resource = _configs_dir() / f"{text_path}.toml"
-        return parse_config(resource.read_text(encoding="utf-8"), f"{text_path} ({resource})")  # base: shipped
+        return parse_config(resource.read_text(encoding="utf-8"), f"{text_path} ({resource})")
     path = Path(text_path)
     if not path.is_file():
         what = "is a directory, not a configuration" if path.is_dir() else "no such configuration"
@@ -259,10 +259,10 @@ def _check_value(where: str, key: Key, value: float) -> None:
 def parse_config(text: str, origin: str, directory: Path | None = None) -> Config:
     """Parse and validate configuration TOML text; `origin` names it in errors, `directory` is where a
     `base` given as a relative path is looked for (default: the working directory)."""
-    raw = _toml(text, origin)
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{origin}: not a table")
-    return _parse_raw(raw, origin, directory)
+    raw = dict(_toml(text, origin))
+    if "base" in raw:
+        raw = _with_base(raw, origin, directory, (origin,))
+    return _validated(raw, origin)
 
 
 def _toml(text: str, origin: str) -> dict:
@@ -303,24 +303,19 @@ def _with_base(raw: dict, origin: str, directory: Path | None, chain: tuple[str,
         parent = _with_base(parent, base_origin, base_dir, chain + (base_origin,))
     for key in ("name", "description"):  # this file's own, or its default (the file name)
         parent.pop(key, None)
-    merged = dict(parent)
-    for key, value in raw.items():
-        if key == "effects" and isinstance(value, dict) and isinstance(parent.get("effects"), dict):
-            merged["effects"] = {**parent["effects"]}
-            for name, table in value.items():
-                old = parent["effects"].get(name)
-                merged["effects"][name] = {**old, **table} if isinstance(old, dict) and isinstance(table, dict) else table
-        elif isinstance(value, dict) and isinstance(parent.get(key), dict):
-            merged[key] = {**parent[key], **value}
-        else:
-            merged[key] = value
-    return merged
+    # Sections are merged entry by entry, [effects.NAME] tables parameter by parameter.
+    return {**parent, **{key: _merge(parent.get(key), value, 2 if key == "effects" else 1) for key, value in raw.items()}}
 
 
-def _parse_raw(raw: dict, origin: str, directory: Path | None) -> Config:
-    raw = dict(raw)
-    if "base" in raw:
-        raw = _with_base(raw, origin, directory, (origin,))
+def _merge(old, new, depth: int):
+    """`new` over `old`, tables merged key by key down to `depth` levels (below: replaced whole)."""
+    if depth == 0 or not (isinstance(old, dict) and isinstance(new, dict)):
+        return new
+    return {**old, **{k: _merge(old.get(k), v, depth - 1) for k, v in new.items()}}
+
+
+def _validated(raw: dict, origin: str) -> Config:
+    """The Config of parsed (and merged) TOML tables, every key checked."""
     raw_effects = raw.pop("effects", {})
     for key, value in raw.items():
         if key in SCHEMA and not isinstance(value, dict):

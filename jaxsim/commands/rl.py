@@ -13,7 +13,7 @@ from __future__ import annotations
 import shlex
 import sys
 
-from ..rl.episode import DIFFSIM_BATCH, DIFFSIM_LEARNING_RATE, EXPOSURE, PRE_ROLL, TICKS_PER_STEP
+from ..rl.episode import DIFFSIM_BATCH, DIFFSIM_LEARNING_RATE, EXPOSURE, PRE_ROLL, RATE_HZ, TICKS_PER_STEP
 from ..rl.episode import OBSERVATION as _COLUMNS
 from . import nonnegative_int, positive_int
 
@@ -24,7 +24,6 @@ ALGOS = ("sac", "td3", "ppo", "diffsim")
 # The environment's defaults come from jaxsim.rl.episode (plain data, so the parser imports no JAX).
 OBSERVATION = tuple(c[0] for c in _COLUMNS)  # the observation's column names, in order
 PRE_ROLL_MS = round(PRE_ROLL * 1e3, 6)  # ms
-RATE_HZ = 1000.0  # the micado controller's rate (jaxsim/configs/micado.toml controller.rate), for the help's ms
 STEP_MS = round(TICKS_PER_STEP / RATE_HZ * 1e3, 6)  # ms of plant time per environment step
 
 TRAIN_DESCRIPTION = f"""\

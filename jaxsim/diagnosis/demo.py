@@ -66,10 +66,12 @@ HIDDEN = {
     "motor_cogging": {"amplitude": [0.02, 0.0], "phase": [0.3, 0.0]},
     "encoder_error": {"cos": [2.4e-6, 0.0, 0.0, 0.0], "sin": [0.0, 1.5e-6, 0.0, 0.0]},
     "friction_scale": {"profile_time": [0.0, 23.0], "profile_factor": [1.0, 1.3]},
-    # The calibrated stand's HD friction (test_stand_calibrated) with a small viscous part (0.03 N m at 0.3 rad/s).
+    # The calibrated stand's HD friction (test_stand_calibrated) with a small viscous part: 0.03 N m on the fast runs
+    # (0.3 rad/s at the bearing, 592 rad/s at the motor).
     "harmonic_drive_friction": {"coulomb": 0.088, "viscous": 5e-5},
     "transmission_error": {"amplitude": [1.45e-4, 0.0], "phase": [0.4, 0.0]},  # ~1 arcmin ptv at the HD output
-    # A field the diagnosis's 24 harmonics resolve (l = 0.15 rad: 47 % of its variance beyond position_friction's 4).
+    # A field the diagnosis's harmonics resolve (random_friction.DIAGNOSIS_HARMONICS at l = 0.15 rad), 47 % of its
+    # variance beyond position_friction's 4 harmonics.
     "random_friction": {"amplitude": 0.1, "correlation_length": 0.15, "seed": 5},
 }
 PAIR = ("position_friction", "backlash")

@@ -25,7 +25,8 @@ that is not in a polar pair (jaxsim.diagnosis.candidates).
 True` (its levels depend on angles and time only, and multiply), once per controller period.
 `ctx` is an `EffectContext` (angles absolute, velocities, time).
 An effect whose fit must move the configuration's friction and inertia with it (its torque
-trades with theirs, as Harmonic Drive friction does with the bearing's) says `fit_with_base`. Effects that need
+trades with theirs, as Harmonic Drive friction does with the bearing's) says `fit_with_base`;
+an effect with a `friction_levels` hook is fitted so without saying it. Effects that need
 a part of the drive train (backlash needs the pinion/gear mesh) say so in
 `requires`, and configurations without it are refused when the effect is added.
 """
@@ -106,7 +107,8 @@ class Effect:
     # and (amplitude, phase) pairs fitted in polar form.
     fit_free: ClassVar[tuple[str, ...] | None] = None
     fit_polar: ClassVar[tuple[tuple[str, str], ...] | None] = None
-    # True: when scored as a candidate, the base (friction, load inertia) is refitted with the effect.
+    # True: when scored as a candidate, the base (friction, load inertia) is refitted with the effect (implied by
+    # a friction_levels hook: jaxsim.diagnosis.workflow).
     fit_with_base: ClassVar[bool] = False
 
     def default_params(self) -> dict:

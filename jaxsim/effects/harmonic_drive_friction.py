@@ -6,9 +6,10 @@ opposes the motor shaft's turning (wave generator against the housing) and acts 
 + HD body E1 (or, without a transmission, on the directly driven load): it is a torque the
 motor supplies that never reaches the mesh. tanh regularises the sign below omega_s, a
 pre-sliding zone of the drive. The force is evaluated at the start of each plant substep, so
-the slope Tc / omega_s is explicit: Tc h / (omega_s J_motor) must stay well below 2 (h the
-substep, J_motor the motor + wave-generator inertia; `stable_scale` gives the smallest omega_s
-for a gain of MAX_EXPLICIT_GAIN; 0.5 rad/s keeps it at 0.5 for Tc = 0.25 N m on the test stand).
+the slope Tc / omega_s is explicit: its gain Tc h / (omega_s J_motor) must stay well below 2,
+where explicit damping goes unstable (h the substep, J_motor the motor + wave-generator inertia:
+0.25 ms and 2.46e-4 kg m^2 on the test stand, seed Table 24; omega_s = 0.5 rad/s keeps the gain at
+0.5 for Tc = 0.25 N m, 0.18 for the calibrated 0.088 N m).
 
 Sizing (seed App. A.1): the drive sizing takes the HD efficiency as eta = 57 %, motor torque =
 HD output torque / eta. A Coulomb loss Tc at an output torque T_out (motor-referred) gives
@@ -24,10 +25,6 @@ import math
 import jax.numpy as jnp
 
 from .base import Effect, Param
-
-# The explicit slope's gain Tc h / (omega_s J) that `stable_scale` keeps (h: plant substep; J: motor + wave
-# generator inertia); explicit damping is stable below 2.
-MAX_EXPLICIT_GAIN = 0.5
 
 
 def coulomb_for_efficiency(eta: float, output_torque: float) -> float:
@@ -67,8 +64,3 @@ class HarmonicDriveFriction(Effect):
         w = ctx.v_motor
         torque = p["coulomb"] * jnp.tanh(w * (1.0 / p["smoothing_velocity"])) + p["viscous"] * w
         return -torque * mech.motor  # a torque at the motor shaft: generalised force motor-row x T
-
-
-def stable_scale(coulomb: float, h: float, inertia: float) -> float:
-    """The smallest smoothing velocity (rad/s) with Tc h / (omega_s J) <= MAX_EXPLICIT_GAIN."""
-    return coulomb * h / (MAX_EXPLICIT_GAIN * inertia)

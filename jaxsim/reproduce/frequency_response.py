@@ -126,8 +126,10 @@ def low_mode(model, params) -> dict:
     k9 = brentq(lambda k: eigenfrequencies(model, varied("transmission", stiffness=k), "stick")[0] - target,
                 0.1 * k0, k0, xtol=1.0)
     sigma0 = float(params["friction"]["bristle_stiffness"])
-    cal_model, cal_params = make_model(load_config("test_stand_calibrated"), noise=False)
-    return {"k_hd_9hz": k9,
+    from .positioning import CALIBRATED
+
+    cal_model, cal_params = make_model(load_config(CALIBRATED), noise=False)
+    return {"k_hd_9hz": k9, "k_hd": k0,
             "modes_slide_k9": eigenfrequencies(model, varied("transmission", stiffness=k9), "sliding"),
             "stick_sigma0": {f: eigenfrequencies(model, varied("friction", bristle_stiffness=sigma0 * f), "stick")[0]
                              for f in (0.1, 0.01)},
@@ -167,7 +169,8 @@ def run(out_dir: Path, quick: bool = False) -> Result:
         Row("  lowest peak of the simulated pre-sliding FRF", r["peak_stick"], "–", "Hz", "–", None),
         Row("  stick mode with sigma0 / 10, / 100 (not the bristles' mode)",
             " / ".join(f"{x:.3g}" for x in r["stick_sigma0"].values()), "–", "Hz", "info", None),
-        Row("k_HD for a 9 Hz lowest stick mode (catalogue K3 5.7e4)", r["k_hd_9hz"], "–", "N m/rad", "info", None),
+        Row(f"k_HD for a 9 Hz lowest stick mode (configured: {r['k_hd']:.3g})", r["k_hd_9hz"], "–", "N m/rad", "info",
+            None),
         Row("  its sliding modes (HD, support)", " / ".join(f"{x:.3g}" for x in r["modes_slide_k9"]), "30 / 9",
             "Hz", "info: HD mode leaves 30", None),
         Row("test_stand_calibrated: stick / sliding modes", " / ".join(f"{x:.3g}" for x in r["calibrated_stick"])

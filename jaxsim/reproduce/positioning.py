@@ -32,29 +32,19 @@ RMS_BAND = (0.9, 2.0)  # arcsec: the calibrated stand must land here (issue 15)
 PEAK_BAND = (10.0, 30.0)  # arcsec
 NOMINAL, CALIBRATED = "test_stand", "test_stand_calibrated"
 REALISATIONS = 8  # random-friction seeds 0..7 for the spread
-TE_CATALOGUE = 1.45e-4  # rad at the HD output: test_stand_calibrated's transmission error (~1 arcmin ptv)
 ALT_TE = "alternative: 3x the transmission error, no random friction"
-ALT_RF = "alternative: random friction 0.27, no transmission error"
+ALT_RF_AMPLITUDE = 0.27  # 1: the random friction's rms with which it alone lands near the seed's 1.4 arcsec
+ALT_RF = f"alternative: random friction {ALT_RF_AMPLITUDE:g}, no transmission error"
 
 
 def run_test(effects=None, duration=120.0, seed=0, config=NOMINAL):
     """One run of the test on `config` with `effects` added; the trace as numpy arrays."""
-    import jax
-
-    from jaxsim.config import load_config
-    from jaxsim.model import make_model
-    from jaxsim.profiles import profile_params
-    from jaxsim.simulate import simulate
-
-    model, params = make_model(load_config(config), effects=effects)
-    trace = simulate(model, params, "sine-velocity", profile_params("sine-velocity"), jax.random.PRNGKey(seed),
-                     int(round(duration / model.dt)))
-    return jax.tree_util.tree_map(np.asarray, trace)
+    return run_variants(config, {"run": lambda p: p}, duration, seed, effects)["run"]
 
 
-def run_variants(config: str, variants: dict, duration: float, seed: int = 0) -> dict:
-    """{label: trace} of the test on `config` with each variant's parameter change (params -> params),
-    one vmapped batch (one compilation)."""
+def run_variants(config: str, variants: dict, duration: float, seed: int = 0, effects=None) -> dict:
+    """{label: trace} of the test on `config` (with `effects` added) with each variant's parameter change
+    (params -> params), one vmapped batch (one compilation)."""
     import jax
     import jax.numpy as jnp
 
@@ -63,7 +53,7 @@ def run_variants(config: str, variants: dict, duration: float, seed: int = 0) ->
     from jaxsim.profiles import profile_params
     from jaxsim.simulate import simulate
 
-    model, params = make_model(load_config(config))
+    model, params = make_model(load_config(config), effects=effects)
     trees = [jax.tree_util.tree_map(lambda x: jnp.asarray(x, float), change(params)) for change in variants.values()]
     batch = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
     n = int(round(duration / model.dt))
@@ -89,6 +79,22 @@ def _effect(name, **values):
     return change
 
 
+def _without(*names):
+    """The effects `names` at their neutral defaults (Effect.parameters), the rest of the model kept."""
+    def change(params):
+        from jaxsim.effects import REGISTRY
+
+        return params.replace(effects={**params.effects, **{n: REGISTRY[n].default_params() for n in names}})
+    return change
+
+
+def _scaled(name, key, factor):
+    """Effect `name`'s parameter `key` times `factor` (the calibrated value scaled, not a copy of it)."""
+    def change(params):
+        return _effect(name, **{key: factor * np.asarray(params.effects[name][key])})(params)
+    return change
+
+
 def _gains_of(config: str):
     def change(params):
         from jaxsim.config import load_config
@@ -99,31 +105,33 @@ def _gains_of(config: str):
     return change
 
 
+def _then(*changes):
+    def change(params):
+        for c in changes:
+            params = c(params)
+        return params
+    return change
+
+
+CALIBRATED_EFFECTS = ("transmission_error", "random_friction", "harmonic_drive_friction", "backlash")
+
+
 def ablations() -> dict:
     """The calibrated model, and it with each of its changes from the nominal taken away."""
+    no_effect = _without(*CALIBRATED_EFFECTS)
     return {
         "calibrated": lambda p: p,
-        "without the transmission error": _effect("transmission_error", amplitude=np.zeros(2)),
-        "without the random friction": _effect("random_friction", amplitude=0.0),
-        "without the HD friction": _effect("harmonic_drive_friction", coulomb=0.0),
-        "without the backlash": _effect("backlash", width=0.0),
+        "without the transmission error": _without("transmission_error"),
+        "without the random friction": _without("random_friction"),
+        "without the HD friction": _without("harmonic_drive_friction"),
+        "without the backlash": _without("backlash"),
         "with test_stand's gains": _gains_of(NOMINAL),
-        "with its gains only, no effect": _no_effect,
-        "with test_stand's gains, no effect (= nominal)": lambda p: _gains_of(NOMINAL)(_no_effect(p)),
+        "with its gains only, no effect": no_effect,
+        "with test_stand's gains, no effect (= nominal)": _then(no_effect, _gains_of(NOMINAL)),
         # Alternatives the seed's one rms cannot tell apart from the calibration: all of it from one source.
-        ALT_TE: lambda p: _effect("random_friction", amplitude=0.0)(
-            _effect("transmission_error", amplitude=np.array([3 * TE_CATALOGUE, 0.0]))(p)),
-        ALT_RF: lambda p: _effect("random_friction", amplitude=0.27)(
-            _effect("transmission_error", amplitude=np.zeros(2))(p)),
+        ALT_TE: _then(_without("random_friction"), _scaled("transmission_error", "amplitude", 3.0)),
+        ALT_RF: _then(_without("transmission_error"), _effect("random_friction", amplitude=ALT_RF_AMPLITUDE)),
     }
-
-
-def _no_effect(params):
-    """The calibrated model's effects at their neutral values (its gains kept)."""
-    for change in (_effect("transmission_error", amplitude=np.zeros(2)), _effect("random_friction", amplitude=0.0),
-                   _effect("harmonic_drive_friction", coulomb=0.0), _effect("backlash", width=0.0)):
-        params = change(params)
-    return params
 
 
 def compute(quick: bool = False) -> dict:
@@ -252,7 +260,7 @@ def gap_table(s: dict) -> list[str]:
         "",
         "The seed's one rms cannot apportion the broadband error between its two sources. The transmission error "
         f"alone at 3 times the catalogue figure gives {a[ALT_TE]['rms_arcsec']:.3g} arcsec, the random friction "
-        f"alone (rms 0.27) {a[ALT_RF]['rms_arcsec']:.3g} arcsec, against the calibration's "
+        f"alone (rms {ALT_RF_AMPLITUDE:g}) {a[ALT_RF]['rms_arcsec']:.3g} arcsec, against the calibration's "
         f"{cal['rms_arcsec']:.3g}. A measurement at two bearing speeds would separate them: the transmission "
         "error's frequency is twice the motor speed, the random friction's the bearing speed over the correlation "
         "length. The start peak is the slower loops' doing in every variant.",

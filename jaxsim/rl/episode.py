@@ -4,6 +4,7 @@ jaxsim.rl.core builds the environment on them; `derot rl train`'s parser reads t
 (a parser imports no JAX). docs/rl.md explains each choice.
 """
 
+RATE_HZ = 1000.0  # Hz, the micado controller's rate (jaxsim/configs/micado.toml controller.rate; a test checks it)
 TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
 PRE_ROLL = 0.005  # s, classical loop alone from rest before the episode's first observation (one decision)
 EXPOSURE = 10.0  # s, the episode (2000 steps of 5 ms): the start transient and the settled tracking after it

@@ -37,6 +37,15 @@ A configuration may start from another and list only what differs::
 
 Each section's entries and each effect's parameters replace the base's key by key; the base's
 name and description are not inherited. The merged configuration is checked as one file.
+
+An effect of the user's own (a Python file, docs/extending.md) is named by its file, loaded before
+the [effects.*] tables are read, and checked against the hash recorded (`derot fit --out` writes
+it; without a sha256 the file is loaded unchecked); paths are relative to the configuration's
+directory, or absolute; a base's files are loaded too::
+
+    effect_files = [{ path = "cable_wrap.py", sha256 = "3b0c..." }]
+    [effects.cable_wrap]
+    stiffness = { value = 120.0, unit = "N m/rad", source = "derot fit on runs/*.csv" }
 """
 
 from __future__ import annotations
@@ -140,7 +149,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 
 OPTIONAL_SECTIONS = ("transmission", "support", "cold_structure")
-TOP_LEVEL = {"name", "description", "axis", "source", "base"}
+TOP_LEVEL = {"name", "description", "axis", "source", "base", "effect_files"}
+TOP_LEVEL_STRINGS = TOP_LEVEL - {"effect_files"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,6 +180,8 @@ class Config:
     sections: dict[str, dict[str, Entry]]
     path: str
     effects: dict[str, dict[str, EffectEntry]] = dataclasses.field(default_factory=dict)
+    # the user's effect files it loaded (its own and its bases'): (resolved path, sha256)
+    effect_files: tuple[tuple[str, str], ...] = ()
 
     def effect_overrides(self) -> dict[str, dict]:
         """{effect: {parameter: value}} of the [effects.*] tables, for `make_model`."""
@@ -259,7 +271,7 @@ def _check_value(where: str, key: Key, value: float) -> None:
 def parse_config(text: str, origin: str, directory: Path | None = None) -> Config:
     """Parse and validate configuration TOML text; `origin` names it in errors, `directory` is where a
     `base` given as a relative path is looked for (default: the working directory)."""
-    raw = dict(_toml(text, origin))
+    raw = _with_effect_files(dict(_toml(text, origin)), origin, directory)
     if "base" in raw:
         raw = _with_base(raw, origin, directory, (origin,))
     return _validated(raw, origin)
@@ -298,13 +310,82 @@ def _with_base(raw: dict, origin: str, directory: Path | None, chain: tuple[str,
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{origin}: base '{base}' cannot be read: {exc}") from None
-    parent = dict(_toml(text, base_origin))
+    parent = _with_effect_files(dict(_toml(text, base_origin)), base_origin, base_dir)
     if "base" in parent:
         parent = _with_base(parent, base_origin, base_dir, chain + (base_origin,))
     for key in ("name", "description"):  # this file's own, or its default (the file name)
         parent.pop(key, None)
-    # Sections are merged entry by entry, [effects.NAME] tables parameter by parameter.
-    return {**parent, **{key: _merge(parent.get(key), value, 2 if key == "effects" else 1) for key, value in raw.items()}}
+    # Sections are merged entry by entry, [effects.NAME] tables parameter by parameter; effect files add up.
+    merged = {**parent, **{key: _merge(parent.get(key), value, 2 if key == "effects" else 1)
+                           for key, value in raw.items() if key != "effect_files"}}
+    files = {f.path: f for f in parent.get("effect_files", []) + raw.get("effect_files", [])}
+    if files:
+        merged["effect_files"] = list(files.values())
+    return merged
+
+
+@dataclasses.dataclass(frozen=True)
+class _EffectFile:
+    path: str  # absolute
+    sha256: str | None  # recorded, or None: not checked
+    where: str  # the file that names it, for messages
+
+
+def _with_effect_files(raw: dict, origin: str, directory: Path | None) -> dict:
+    """`raw` with its top-level effect_files read: [_EffectFile] with absolute paths (relative ones to
+    `directory`, default the working directory); nothing is loaded yet."""
+    if "effect_files" not in raw:
+        return raw
+    value = raw["effect_files"]
+    form = 'effect_files = [{ path = "my_effect.py", sha256 = "..." }] (sha256 optional), or ["my_effect.py"]'
+    if not isinstance(value, list):
+        raise ConfigError(f"{origin}: effect_files must be a list: {form}")
+    out = []
+    for i, item in enumerate(value):
+        where = f"{origin}: effect_files[{i}]"
+        if isinstance(item, str):
+            item = {"path": item}
+        if not isinstance(item, dict) or "path" not in item or set(item) - {"path", "sha256"}:
+            raise ConfigError(f"{where}: expected a path or {{ path = \"...\", sha256 = \"...\" }} ({form})")
+        path, sha = item["path"], item.get("sha256")
+        if not isinstance(path, str) or not path.strip():
+            raise ConfigError(f"{where}: path must be a non-empty string, got {path!r}")
+        if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
+            raise ConfigError(f"{where}: sha256 must be 64 hexadecimal digits (lower case), got {sha!r}")
+        full = Path(path).expanduser()
+        if not full.is_absolute():
+            full = Path(directory or ".") / full
+        out.append(_EffectFile(str(full.resolve()), sha, origin))
+    return {**raw, "effect_files": out}
+
+
+def _load_effect_files(files: list[_EffectFile]) -> tuple[tuple[str, str], ...]:
+    """Load the configuration's effect files, each checked against its recorded hash: (path, sha256)."""
+    if not files:
+        return ()
+    from .effects.parameters import EffectError
+    from .effects.user_files import file_sha256, load_effect_file
+
+    loaded = []
+    for f in files:
+        where = f"{f.where}: effect_files: {f.path}"
+        if not Path(f.path).is_file():
+            raise ConfigError(f"{where}: no such file (effect_files paths are relative to the configuration's "
+                              "directory, or absolute)")
+        try:
+            sha = file_sha256(f.path)
+        except OSError as exc:
+            raise ConfigError(f"{where}: cannot be read: {exc.strerror or exc}") from None
+        if f.sha256 is not None and sha != f.sha256:
+            raise ConfigError(f"{where}: the file changed since the configuration was written: its sha256 is {sha}, "
+                              f"the configuration records {f.sha256} (restore the file; or fit again, or record the new "
+                              "sha256, if the change is meant)")
+        try:
+            load_effect_file(f.path)
+        except EffectError as exc:
+            raise ConfigError(f"{f.where}: effect_files: {exc}") from None
+        loaded.append((f.path, sha))
+    return tuple(loaded)
 
 
 def _merge(old, new, depth: int):
@@ -317,6 +398,7 @@ def _merge(old, new, depth: int):
 def _validated(raw: dict, origin: str) -> Config:
     """The Config of parsed (and merged) TOML tables, every key checked."""
     raw_effects = raw.pop("effects", {})
+    effect_files = raw.pop("effect_files", [])
     for key, value in raw.items():
         if key in SCHEMA and not isinstance(value, dict):
             raise ConfigError(f"{origin}: '{key}' must be a table [{key}] of {{ value, unit, source }} entries")
@@ -324,7 +406,7 @@ def _validated(raw: dict, origin: str) -> Config:
     if unknown_top:
         raise ConfigError(f"{origin}: unknown top-level key '{unknown_top[0]}'"
                           f"{_did_you_mean(unknown_top[0], TOP_LEVEL)} (allowed: {', '.join(sorted(TOP_LEVEL))})")
-    for key in TOP_LEVEL:
+    for key in TOP_LEVEL_STRINGS:
         if key in raw and not isinstance(raw[key], str):
             raise ConfigError(f"{origin}: top-level '{key}' must be a string, got {raw[key]!r}")
     axis = raw.get("axis", "rotary")
@@ -377,9 +459,10 @@ def _validated(raw: dict, origin: str) -> Config:
     fr = sections["friction"]
     if fr["stiction"].value < fr["coulomb"].value:
         raise ConfigError(f"{origin}: friction.stiction: must be >= friction.coulomb (Fs >= Fc)")
+    loaded = _load_effect_files(effect_files)  # before the [effects.*] tables, which may name them
     effects = _parse_effects(raw_effects, origin, axis, sections)
     return Config(name=name, description=raw.get("description", ""), axis=axis,
-                  sections=sections, path=origin, effects=effects)
+                  sections=sections, path=origin, effects=effects, effect_files=loaded)
 
 
 def _parse_effects(raw_effects: Any, origin: str, axis: str, sections: dict) -> dict[str, dict[str, EffectEntry]]:

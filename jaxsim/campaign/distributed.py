@@ -26,8 +26,13 @@ Workers:
   XLA's CPU thread pools at one thread) and one BLAS/OpenMP thread.
 - `--scheduler ADDRESS`: `distributed.Client(ADDRESS)`; the cluster's workers must run the
   same derot (and JAX, XLA_FLAGS) as the client for identical results, and see the
-  configuration file if the campaign names one by path. The client compares the workers'
-  derot and JAX versions with its own and says so when they differ.
+  configuration file if the campaign names one by path, and its effect files. The client
+  compares the workers' derot and JAX versions with its own and says so when they differ.
+
+A user's effects (`--effect-file`, the campaign's or the configuration's effect_files) are
+registered in the client's process only: the spec carries the campaign's files (path, sha256)
+and `chunk_task` loads them in the worker before it plans (`load_worker_effect_files`: the same
+bytes, or the chunk fails naming the file); the configuration's load as the worker reads it.
 """
 
 from __future__ import annotations
@@ -137,8 +142,32 @@ def chunk_task(spec: CampaignSpec, index: int) -> tuple[int, dict, float]:
     """What a worker runs: (index, run_chunk's arrays, wall seconds). Importable (not in __main__),
     so the worker imports it once and its plan and compilation stay cached in the process."""
     t0 = time.perf_counter()
+    load_worker_effect_files(spec)
     arrays = run_chunk(spec, index)
     return index, arrays, time.perf_counter() - t0
+
+
+def load_worker_effect_files(spec: CampaignSpec) -> None:
+    """Register the campaign's user effects in this worker (a fresh process: its registry holds the
+    shipped effects only): each of spec.effect_files, refused if it is missing here or differs from the
+    client's (sha256). A no-op once loaded (and in the client's own process)."""
+    from ..effects.parameters import EffectError
+    from ..effects.user_files import file_sha256, load_effect_file
+
+    for path, sha in spec.effect_files:
+        where = f"campaign {spec.name}: effect file {path} on the Dask worker (pid {os.getpid()})"
+        try:
+            here = file_sha256(path)
+        except OSError as exc:
+            raise CampaignError(f"{where}: cannot be read: {exc.strerror or exc}; the workers must see the "
+                                "campaign's effect files at the same path as the client") from None
+        if here != sha:
+            raise CampaignError(f"{where}: sha256 {here} differs from the client's {sha}; the workers must see the "
+                                "same file")
+        try:
+            load_effect_file(path)
+        except EffectError as exc:
+            raise CampaignError(f"{where}: {exc}") from None
 
 
 def worker_info() -> dict:

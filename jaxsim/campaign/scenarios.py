@@ -78,9 +78,11 @@ def with_spec(plan: Plan, spec: CampaignSpec) -> Plan:
 
 
 def config_fingerprint(config) -> str:
-    return json.dumps({"name": config.name, "axis": config.axis,
-                       "sections": {s: {k: e.value for k, e in entries.items()} for s, entries in config.sections.items()}},
-                      sort_keys=True)
+    d = {"name": config.name, "axis": config.axis,
+         "sections": {s: {k: e.value for k, e in entries.items()} for s, entries in config.sections.items()}}
+    if config.effect_files:  # the user's effect code it loads (absent without: existing hashes unchanged)
+        d["effect_files"] = [sha for _, sha in config.effect_files]
+    return json.dumps(d, sort_keys=True)
 
 
 def _active(spec: CampaignSpec, names, neutral: float) -> bool:

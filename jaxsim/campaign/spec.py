@@ -36,6 +36,15 @@ variable by its path, in the effect's own (SI) unit and bounds, neutral at its d
     [space.mesh_ripple]                    # or as a table per effect
     "amplitude[0]" = { min = 0.0, max = 20.0 }
 
+An effect of the user's own (a Python file, docs/extending.md) is loaded before [space] is read,
+with `derot campaign --effect-file FILE.py` or in the file (paths relative to it; sha256 optional,
+checked where given); campaign.json records the files and their hashes, and Dask workers load
+them before their first chunk::
+
+    effect_files = ["cable_wrap.py"]
+    [space]
+    "cable_wrap.stiffness" = { min = 0.0, max = 500.0 }
+
 Every error names the file and the key (`space.dec.min`, `exposure`, ...).
 """
 
@@ -172,7 +181,8 @@ def path_variable(name: str) -> Variable | str:
         return "not a known variable nor an effect parameter path EFFECT.PARAM or EFFECT.PARAM[i]"
     effect, param, index = m.group(1), m.group(2), m.group(3)
     if effect not in REGISTRY:
-        return f"no effect '{effect}' (registered: {', '.join(sorted(REGISTRY))})"
+        return (f"no effect '{effect}' (registered: {', '.join(sorted(REGISTRY))}; an effect of your own: "
+                "derot campaign --effect-file FILE.py, or effect_files in the campaign file)")
     spec = REGISTRY[effect].parameters.get(param)
     if spec is None:
         return f"effect '{effect}' has no parameter '{param}' (it has: {', '.join(REGISTRY[effect].parameters)})"
@@ -327,6 +337,9 @@ class CampaignSpec:
     margin_regular: int = 0  # ... and every (n / margin_regular)-th scenario besides
     margin_factor_max: float = 8.0  # the failing friction factor is searched up to this (above: inf)
     source: str = "default"  # where it came from (not part of the hash)
+    # the user's effect files (resolved path, sha256) loaded before [space] is read (--effect-file, the file's
+    # effect_files); a Dask worker loads them before its first chunk
+    effect_files: tuple[tuple[str, str], ...] = ()
 
     def axis(self, name: str) -> Axis:
         for a in self.space:
@@ -355,6 +368,9 @@ class CampaignSpec:
         d["space"] = {a.name: a.to_dict() for a in self.space}
         if self.strata:
             d["strata"] = [st.to_dict() for st in self.strata]
+        d.pop("effect_files")
+        if self.effect_files:  # (absent without: the hash of a campaign of the shipped effects is unchanged)
+            d["effect_files"] = [{"path": path, "sha256": sha} for path, sha in self.effect_files]
         return d
 
     def hash_dict(self) -> dict:
@@ -374,6 +390,42 @@ def spec_hash(spec: CampaignSpec, config_fingerprint: str) -> str:
 # ------------------------------------------------------------------------------------------ parsing
 
 _TOP = {f.name for f in dataclasses.fields(CampaignSpec)} - {"space", "source", "strata"} | {"space", "strata"}
+
+
+def load_effect_files(entries: Any, origin: str, base_dir: Path | None = None) -> tuple[tuple[str, str], ...]:
+    """Load a campaign's effect files (`effect_files = ["my_effect.py", { path = "...", sha256 = "..." }]`,
+    paths relative to `base_dir`, default the working directory), each checked against its sha256 where
+    given: ((resolved path, sha256), ...)."""
+    from ..effects.parameters import EffectError
+    from ..effects.user_files import file_sha256, load_effect_file
+
+    if not isinstance(entries, (list, tuple)):
+        raise CampaignError(f"{_where(origin, 'effect_files')} must be a list of effect files "
+                            '(["my_effect.py"] or [{ path = "my_effect.py", sha256 = "..." }])')
+    out: dict[str, str] = {}
+    for i, item in enumerate(entries):
+        key = f"effect_files[{i}]"
+        if isinstance(item, str):
+            item = {"path": item}
+        if not isinstance(item, dict) or not isinstance(item.get("path"), str) or set(item) - {"path", "sha256"}:
+            raise CampaignError(f"{_where(origin, key)} must be a path or {{ path = \"...\", sha256 = \"...\" }}, "
+                                f"got {item!r}")
+        path = Path(item["path"]).expanduser()
+        if not path.is_absolute():
+            path = Path(base_dir or ".") / path
+        path = path.resolve()
+        if not path.is_file():
+            raise CampaignError(f"{_where(origin, key)}: {path}: no such effect file")
+        sha = file_sha256(path)
+        if item.get("sha256") not in (None, sha):
+            raise CampaignError(f"{_where(origin, key)}: {path} changed since the campaign was written: its sha256 is "
+                                f"{sha}, the campaign records {item['sha256']}")
+        try:
+            load_effect_file(path)
+        except EffectError as exc:
+            raise CampaignError(f"{_where(origin, key)}: {exc}") from None
+        out[str(path)] = sha
+    return tuple(out.items())
 
 
 def _where(origin, key):
@@ -483,6 +535,8 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
         raise CampaignError(f"{origin}: unknown key '{unknown[0]}' (allowed: {', '.join(sorted(_TOP))})")
     d = CampaignSpec()
     kw: dict[str, Any] = {"source": origin}
+    if "effect_files" in data:  # first: [space] (and the configuration) may name their effects
+        kw["effect_files"] = load_effect_files(data["effect_files"], origin, base_dir)
     if "space" in data:  # not the default sky sweep: named after the file unless it says otherwise
         kw["name"] = Path(origin).stem if origin.endswith(".toml") else "campaign"
         kw["description"] = ""
@@ -707,11 +761,14 @@ def from_dict(d: dict, origin: str = "campaign.json") -> CampaignSpec:
 
 
 def with_overrides(spec: CampaignSpec, config: str | None = None, n: int | None = None, seed: int | None = None,
-                   chunk_size: int | None = None) -> CampaignSpec:
+                   chunk_size: int | None = None, effect_files=()) -> CampaignSpec:
     """Command-line overrides, checked like the file's values. A new `n` scales the margin search with it:
     margin_regular in proportion, margin_worst (per stratum) down in proportion, at least 1 of each that
-    the file asks for."""
+    the file asks for. `effect_files` ((path, sha256) of files loaded already, --effect-file) join the
+    spec's."""
     kw: dict[str, Any] = {}
+    if effect_files:
+        kw["effect_files"] = tuple({**dict(spec.effect_files), **dict(effect_files)}.items())
     if config is not None:
         kw["config"] = resolve_config(config, Path.cwd())
     if seed is not None:

@@ -43,12 +43,17 @@ With --workers K the chunks run on a local Dask cluster (K worker processes, one
 each), with --scheduler ADDRESS on an existing one; this process writes every chunk file
 as its task completes, so --resume and the results are the same as in-process.
 
+An effect of your own (docs/extending.md) is swept by its parameters ("NAME.PARAM" in [space])
+once loaded with --effect-file FILE.py (or the campaign file's effect_files); campaign.json
+records the files with their sha256, and Dask workers load the same files.
+
 Examples:
   derot campaign                                   # the default sky sweep into out/sky-sweep
   derot campaign campaigns/friction_study.toml --n 512 --out out/friction
   derot campaign --n 1000 --seed 3 --out out/sweep-1000
   derot campaign --resume out/sweep-1000           # after an interruption
   derot campaign --n 2000 --workers 2 --out out/dask-2000
+  derot campaign --effect-file cable_wrap.py cable_wrap_study.toml
 """
 
 from __future__ import annotations
@@ -73,6 +78,9 @@ def add_arguments(p):
                    help="campaign file (docs/campaigns.md; examples in campaigns/); default: the default sky sweep")
     p.add_argument("--config", metavar="NAME",
                    help="configuration name (derot config list) or TOML path, instead of the file's (default micado)")
+    from .simulate import add_effect_file_argument
+
+    add_effect_file_argument(p)
     p.add_argument("--n", type=positive_int, metavar="N",
                    help="number of scenarios, instead of the file's (grid sampling: a multiple of the grid size; stratified: the "
                         "strata and the margin search scaled with it)")
@@ -118,6 +126,15 @@ def execute(args):
             print(f"derot campaign: {msg}", file=sys.stderr, flush=True)
 
     out = None
+    # The user's effects first: the campaign's [space] may name their parameters. The spec carries the files
+    # (path, sha256) to campaign.json and to the Dask workers, which load them too.
+    effect_files = []
+    if getattr(args, "effect_file", None):
+        from jaxsim.effects.user_files import files_of
+
+        from .simulate import load_effect_file_options
+
+        effect_files = files_of(load_effect_file_options(args.effect_file))
     try:
         if args.resume:
             if args.resume is not True:
@@ -136,7 +153,8 @@ def execute(args):
                 spec = from_dict(read_manifest(out)["spec"], str(out))
         else:
             spec = load_spec(args.campaign)
-        spec = with_overrides(spec, config=args.config, n=args.n, seed=args.seed, chunk_size=args.chunk_size)
+        spec = with_overrides(spec, config=args.config, n=args.n, seed=args.seed, chunk_size=args.chunk_size,
+                              effect_files=effect_files)
         out = out or Path(args.out or Path("out") / spec.name)
         _check_out(out, bool(args.resume))
         from jaxsim.campaign.driver import run_campaign

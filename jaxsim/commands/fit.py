@@ -7,7 +7,8 @@ in its parameters). --add EFFECT:key,key fits only those parameters (e.g.
 friction_asymmetry:coulomb, a force offset while moving). The configuration
 written is usable wherever one is (derot compare --config FITTED.toml, derot
 simulate --config FITTED.toml): fitted values with their source, the effects as
-[effects.NAME] tables.
+[effects.NAME] tables, and the effect files of the user's effects among them (--effect-file)
+as effect_files with their sha256, so that the configuration loads them again.
 
 Without a torque channel (no tau_motor column) the base refit is skipped, with the
 reason, and the --add effects are fitted on the tracking channel (closed-loop replays:
@@ -86,7 +87,7 @@ def run(args) -> int:
             sources[label] = f"derot fit on {where} (std {std:.3g} {v['unit']})".replace(" )", ")")
         text = fitted_config_text(config, state.params, sources, list(config.effects) + add,
                                   args.name or out.stem, f"{config.name} fitted by derot fit to {where}"
-                                  + (f" with {', '.join(add)}" if add else ""))
+                                  + (f" with {', '.join(add)}" if add else ""), directory=out.parent)
         write_fitted_config(out, text)
         if args.plot:
             progress(f"plot {Path(args.plot).name}")

@@ -17,6 +17,7 @@ Examples:
   derot simulate --config test_stand --profile sine-velocity --duration 60 --out run.csv
   derot simulate --config test_stand --profile constant --velocity 0.002 \\
         --effect backlash:width=9.7e-5 --effect "position_friction:coulomb_cos=[0.2 0 0 0.1]" --out run.csv
+  derot simulate --effect-file cable_wrap.py --effect cable_wrap:stiffness=120 --out run.csv
 """
 
 from __future__ import annotations
@@ -49,6 +50,31 @@ def seed(text: str) -> int:
     return value
 
 
+def add_effect_file_argument(p):
+    """--effect-file FILE.py (repeatable): the option of simulate, compare, diagnose, fit and campaign."""
+    p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
+                   help="load an effect of your own: a Python file that registers a jaxsim.effects.Effect "
+                        "(docs/extending.md), before the configuration and the --effect options are read "
+                        "(repeatable); its effects are then usable as the shipped ones (--effect NAME:..., fit --add "
+                        "NAME, a candidate of diagnose, NAME.PARAM in a campaign's [space]); fit --out records the "
+                        "file and its sha256 in the configuration (effect_files), which loads it again")
+
+
+def load_effect_file_options(paths) -> list[str]:
+    """Load the --effect-file files (jaxsim.effects.user_files); the effect names they registered. A file
+    that cannot be used is refused as one line naming it (and its line)."""
+    if not paths:
+        return []
+    from jaxsim.cli import UserError
+    from jaxsim.effects.parameters import EffectError
+    from jaxsim.effects.user_files import load_effect_files
+
+    try:
+        return load_effect_files(paths)
+    except EffectError as exc:
+        raise UserError(f"--effect-file {exc}") from None
+
+
 def add_arguments(p):
     p.add_argument("--config", default="test_stand",
                    help="configuration name (derot config list) or path of a TOML file (default: test_stand)")
@@ -75,6 +101,7 @@ def add_arguments(p):
                    help="add a physical effect (repeatable); list values as key=[a b c]; `derot effects` lists the "
                         "effects and their parameters with units and ranges (docs/extending.md: an effect of your "
                         "own); e.g. backlash:width=9.7e-5")
+    add_effect_file_argument(p)
     p.add_argument("--compensation", choices=["none", "lugre"], default="none",
                    help="model-based friction compensation in the torque loop (default: none)")
     p.add_argument("--no-noise", action="store_true", help="switch sensor noise off")
@@ -123,6 +150,14 @@ def parse_effect_options(specs: list[str], structure=None) -> dict[str, dict]:
     return effects
 
 
+def _effect_files(config, effects) -> dict:
+    """{"effect_files": [{path, sha256}]} of the user's effect files the run used, for the sidecar ({} if none)."""
+    from jaxsim.effects.user_files import files_of
+
+    files = files_of(effects, config.effect_files)
+    return {"effect_files": [{"path": path, "sha256": sha} for path, sha in files]} if files else {}
+
+
 def _check_options(args, controller_rate: float) -> int:
     """The options that need no JAX to be checked; returns the decimation of the written samples."""
     from jaxsim.cli import UserError
@@ -162,6 +197,7 @@ def run(args) -> int:
 
     # What can be refused without JAX is refused first: nothing is computed, or written, for a run that must fail.
     check_output_file(args.out, "--out", suffix=".csv")
+    load_effect_file_options(args.effect_file)  # before the configuration and --effect, which may name their effects
     config = load_config(args.config)
     controller_rate = config.value("controller", "rate")
     decimate = _check_options(args, controller_rate)
@@ -234,6 +270,7 @@ def run(args) -> int:
             "profile": args.profile,
             "profile_params": {k: float(v) for k, v in profile_p.items()},
             "effects": {name: {k: np.asarray(v).tolist() for k, v in p.items()} for name, p in params["effects"].items()},
+            **_effect_files(config, params["effects"]),
             "compensation": args.compensation,
             "noise": not args.no_noise,
             "seed": args.seed,

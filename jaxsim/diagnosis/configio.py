@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 from jaxsim.config import LINEAR_EFFECT_UNITS, Config, parse_config
 from jaxsim.effects import REGISTRY
+from jaxsim.effects.user_files import files_of
 from jaxsim.files import atomic_write_text
 
 
@@ -27,12 +29,32 @@ def _value(v) -> str:
     return "[" + ", ".join(_number(x) for x in arr) + "]"
 
 
+def _relative(path: str, directory: Path | None) -> str:
+    """`path` relative to `directory` where both lie in the working directory (a project moved whole keeps
+    its configurations usable), else absolute."""
+    if directory is None:
+        return path
+    cwd, directory = Path.cwd().resolve(), Path(directory).resolve()
+    if not (Path(path).is_relative_to(cwd) and directory.is_relative_to(cwd)):
+        return path
+    return os.path.relpath(path, directory)
+
+
 def fitted_config_text(config: Config, params: dict, fitted: dict[str, str], effects: list[str], name: str,
-                       description: str) -> str:
+                       description: str, directory: str | Path | None = None) -> str:
     """TOML of `config` with the leaves of `params` named in `fitted` ('section.key' -> source text)
-    and the effects `effects` (their parameters from params['effects']) as [effects.NAME] tables."""
+    and the effects `effects` (their parameters from params['effects']) as [effects.NAME] tables; the
+    user's effect files they need as `effect_files` (path and sha256; the path relative to `directory`,
+    where the text is written, when both lie in the working directory)."""
     lines = [f"# {description}", f"name = {json.dumps(name)}", f"description = {json.dumps(description)}",
-             f"axis = {json.dumps(config.axis)}", ""]
+             f"axis = {json.dumps(config.axis)}"]
+    files = files_of(effects, config.effect_files)
+    if files:
+        lines.append("effect_files = [")
+        lines += [f"    {{ path = {json.dumps(_relative(path, directory))}, sha256 = {json.dumps(sha)} }},"
+                  for path, sha in files]
+        lines.append("]")
+    lines.append("")
     for section, entries in config.sections.items():
         lines.append(f"[{section}]")
         for key, entry in entries.items():
@@ -62,6 +84,6 @@ def fitted_config_text(config: Config, params: dict, fitted: dict[str, str], eff
 def write_fitted_config(path: str | Path, text: str) -> Path:
     """Validate the text as a configuration, then write it atomically."""
     path = Path(path)
-    parse_config(text, str(path))  # refuses to write what could not be read back
+    parse_config(text, str(path), path.parent)  # refuses to write what could not be read back
     path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write_text(path, lambda f: f.write(text))

@@ -6,8 +6,9 @@
 Adding an effect: write a subclass of `Effect` (jaxsim.effects.base: parameters with units,
 neutral defaults and bounds; hooks) in a file of its own, anywhere, and `register()` an
 instance; the plant, the diagnosis and campaign variables ("NAME.PARAM") then use it through
-`Active`. A shipped effect lives in `effects/my_effect.py` with one `register(...)` line below;
-tests parametrised over `REGISTRY` pick it up.
+`Active`; the commands load such a file with `--effect-file FILE.py` (`load_effect_file`). A
+shipped effect lives in `effects/my_effect.py` with one `register(...)` line below; tests
+parametrised over `REGISTRY` pick it up.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from .position_friction import PositionFriction
 from .random_friction import RandomFriction
 from .registry import REGISTRY, register, unregister
 from .transmission_error import TransmissionError
+from .user_files import effect_source, load_effect_file
 
 register(PositionFriction())
 register(FrictionAsymmetry())
@@ -37,4 +39,5 @@ register(HarmonicDriveFriction())
 register(TransmissionError())
 register(RandomFriction())
 
-__all__ = ["REGISTRY", "Active", "Effect", "EffectContext", "MeshReplay", "Param", "prepared", "register", "unregister"]
+__all__ = ["REGISTRY", "Active", "Effect", "EffectContext", "MeshReplay", "Param", "effect_source", "load_effect_file",
+           "prepared", "register", "unregister"]

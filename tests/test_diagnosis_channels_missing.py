@@ -96,7 +96,8 @@ def test_compare_without_torque_reports_the_skipped_channels_and_the_progress_st
     line = next(ln for ln in out.splitlines() if ln.startswith("tracking "))
     assert line.count(" m ") >= 2  # rms and noise floor with their unit
     seg = next(ln for ln in out.splitlines() if "notau.csv" in ln and " t " in ln)
-    assert " s " in seg and "rms" in seg and seg.rstrip().endswith("m/s")
+    assert " s " in seg and "rms" in seg and "x floor" in seg
+    assert " m/s " in seg and seg.rstrip().endswith("m/s^2")  # velocity, then acceleration, on a linear axis
 
 
 def test_mixed_runs_form_the_torque_channel_from_the_runs_with_torque(tmp_path, capsys, emps):

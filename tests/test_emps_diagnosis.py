@@ -29,7 +29,9 @@ def test_compare_json_has_the_channels_the_columns_allow(capsys, tmp_path):
     assert torque["relative_error"] > PUBLISHED_RIGID
     assert 0 < torque["noise_floor"] < torque["rms"]
     seg = rep["worst_segments"][0]
-    assert set(seg) == {"run", "channel", "t_start", "t_end", "rms", "angle_range", "velocity_range"}
+    assert set(seg) == {"run", "channel", "t_start", "t_end", "rms", "mean", "noise_floor", "excess_over_floor",
+                        "significant", "angle_range", "velocity_range", "acceleration_range"}
+    assert seg["excess_over_floor"] == pytest.approx(seg["rms"] / seg["noise_floor"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["compare_torque.png", "compare_tracking.png"]
 
 

@@ -9,7 +9,12 @@ Channels, each with its residual (measured - predicted), unit and noise floor:
   tracking   closed-loop replay of theta_ref: predicted vs measured tracking error
 The residuals are decimated to a 40 Hz band (the IDIM-LS protocol, docs/diagnosis.md).
 Views: against time, bearing angle, velocity, direction, near reversals; spectra in
-time and angle; the worst 1 s segments (relative to the channel's rms).
+time and angle; the worst segments: each run's residual is cut where its level or
+variance changes (change points, from 10 ms pulses to minutes-long steps; correlated but
+stationary residuals are left whole), and the segments most above the run's noise floor
+(rms / floor, among those significantly above it) are printed with their times to the ms
+and the angle, velocity and acceleration over them; --plots shades them on the residual
+against time.
 
 Channels a run's columns do not allow are reported as skipped, with the reason (in the
 table and as "skipped" in the JSON); a channel is formed from the runs that allow it. Runs
@@ -71,7 +76,8 @@ def run(args) -> int:
             progress.expect(len(step.stats))
             for ch, s in step.stats.items():
                 progress(f"plot {ch}")
-                plot_channel(step, ch, s.unit, config.axis, Path(args.plots) / f"compare_{ch}.png")
+                plot_channel(step, ch, s.unit, config.axis, Path(args.plots) / f"compare_{ch}.png",
+                             segments=report["worst_segments"])
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
@@ -90,7 +96,7 @@ def run(args) -> int:
             parts.append(f"rms near reversals {num(rv['rms_near'], units[ch])} "
                          f"vs elsewhere {num(rv['rms_elsewhere'], units[ch])}")
         print("  " + parts[0] + " " + "; ".join(parts[1:]))
-    print("worst segments (1 s, by rms relative to the channel's):")
+    print("worst segments (cut where the residual's level or variance changes; by rms over the noise floor):")
     for line in worst_segment_lines(report["worst_segments"], units, config.axis):
         print(line)
     if args.plots:

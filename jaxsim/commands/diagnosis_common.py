@@ -21,6 +21,9 @@ def add_run_arguments(p):
     p.add_argument("--no-tracking", action="store_true",
                    help="skip the tracking channel (the closed-loop replay of theta_ref)")
     p.add_argument("--quiet", action="store_true", help="no progress bar (it is drawn on stderr, never on stdout)")
+    from .simulate import add_effect_file_argument
+
+    add_effect_file_argument(p)
 
 
 def load(args):
@@ -36,6 +39,9 @@ def load(args):
         check_output_file(args.plot, "--plot", suffix=".png")
     if getattr(args, "plots", None):
         check_output_dir(args.plots, "--plots")
+    from .simulate import load_effect_file_options
+
+    load_effect_file_options(getattr(args, "effect_file", None))  # before the configuration, which may name them
     from jaxsim.diagnosis.signals import check_length
 
     runs = [read_run(path) for path in args.runs]
@@ -147,14 +153,25 @@ def position_units(axis: str) -> tuple[str, str]:
 
 
 def worst_segment_lines(segments: list[dict], units: dict, axis: str) -> list[str]:
+    """One line per worst segment: where (run, channel, times in s to the ms, its length), how bad (rms with
+    its unit, excess over the noise floor as a ratio; 'at floor' when not significantly above it), and
+    the ranges of angle, velocity and acceleration over it."""
     from pathlib import Path
 
     angle, velocity = position_units(axis)
+    acceleration = velocity + "^2"
     out = []
     for s in segments:
         a0, a1 = s["angle_range"]
         v0, v1 = s["velocity_range"]
-        out.append(f"  {Path(s['run']).name:<20} {s['channel']:<9} t {s['t_start']:.2f}-{s['t_end']:.2f} s"
-                   f"  rms {num(s['rms'], units.get(s['channel'], ''))}"
-                   f"  angle {a0:.4g}..{a1:.4g} {angle}  velocity {v0:.4g}..{v1:.4g} {velocity}")
+        duration = s["t_end"] - s["t_start"]
+        length = f"{1000 * duration:.0f} ms" if duration < 1 else f"{duration:.3g} s"
+        excess = num(s["excess_over_floor"], digits=3) + "x floor" + ("" if s.get("significant", True) else " (at floor)")
+        line = (f"  {Path(s['run']).name:<20} {s['channel']:<9} t {s['t_start']:.3f}-{s['t_end']:.3f} s ({length})"
+                f"  rms {num(s['rms'], units.get(s['channel'], ''))}  {excess}"
+                f"  angle {a0:.4g}..{a1:.4g} {angle}  velocity {v0:.4g}..{v1:.4g} {velocity}")
+        if s.get("acceleration_range") is not None:
+            c0, c1 = s["acceleration_range"]
+            line += f"  acceleration {c0:.4g}..{c1:.4g} {acceleration}"
+        out.append(line)
     return out

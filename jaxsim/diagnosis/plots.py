@@ -18,9 +18,38 @@ def _plt():
     return plt
 
 
-def plot_channel(step, channel: str, unit: str, axis: str, path: Path) -> Path:
+def _mark_segments(ax, samples, segments: list[dict], channel: str) -> None:
+    """Shade this channel's worst segments on the residual against time, in their run's colour, with their
+    rank (1 = worst) above the panel; a dotted line at each so that a 10 ms segment shows on a minutes-long
+    axis, and the ranks of segments too close to be told apart written together."""
+    colour = {s.run: f"C{k}" for k, s in enumerate(samples)}
+    mine = [(rank, seg) for rank, seg in enumerate(segments, 1) if seg["channel"] == channel and seg["run"] in colour]
+    if not mine:
+        return
+    lo, hi = ax.get_xlim()
+    close = 0.02 * (hi - lo)
+    groups: list[list] = []
+    for rank, seg in sorted(mine, key=lambda rs: rs[1]["t_start"] + rs[1]["t_end"]):
+        c = colour[seg["run"]]
+        mid = 0.5 * (seg["t_start"] + seg["t_end"])
+        long = seg["t_end"] - seg["t_start"] > close
+        ax.axvspan(seg["t_start"], seg["t_end"], color=c, alpha=0.08 if long else 0.3, lw=0)
+        if not long:
+            ax.axvline(mid, color=c, lw=0.8, alpha=0.6, ls=":")
+        if groups and mid - groups[-1][-1][0] <= 2.5 * close:  # labels are wider than the spans
+            groups[-1].append((mid, rank, c))
+        else:
+            groups.append([(mid, rank, c)])
+    for g in groups:
+        ax.annotate(",".join(str(r) for _, r, _ in sorted(g, key=lambda x: x[1])), (np.mean([m for m, _, _ in g]), 1.0),
+                    xycoords=("data", "axes fraction"), xytext=(0, 2), textcoords="offset points", ha="center",
+                    va="bottom", fontsize=7, color=g[0][2] if len(g) == 1 else "k")
+
+
+def plot_channel(step, channel: str, unit: str, axis: str, path: Path, segments: list[dict] | None = None) -> Path:
     """Residual of one channel against time, angle, velocity (by direction, reversals marked), and its
-    spectra in time and in angle."""
+    spectra in time and in angle. `segments`: the worst segments (`views.worst_segments`, any channels),
+    those of this channel shaded and numbered by rank on the residual against time."""
     plt = _plt()
     samples = step.samples[channel]
     fig, ax = plt.subplots(2, 3, figsize=(15, 8))
@@ -56,6 +85,9 @@ def plot_channel(step, channel: str, unit: str, axis: str, path: Path) -> Path:
         a_.set_ylabel(yl)
         a_.set_title(title, fontsize=10)
         a_.grid(alpha=0.3)
+    if segments:
+        _mark_segments(ax[0, 0], samples, segments, channel)
+        ax[0, 0].set_title("against time (shaded: worst segments, by rank)", fontsize=10, pad=14)
     ax[0, 0].legend(fontsize=7)
     ax[1, 2].legend(fontsize=7)
     fig.suptitle(f"{channel} channel, {step.label}: rms {step.stats[channel].rms:.3g} {unit}, "

@@ -1,9 +1,10 @@
 """Where the model fails: a channel's residual against time, bearing angle, velocity,
 direction of motion and the neighbourhood of reversals; its spectrum in time and in
-angle; the worst segments.
+angle; the worst segments (the residual cut where its level or variance changes,
+`jaxsim.diagnosis.segments`, ranked by excess over the noise floor).
 
 All views work on the decimated residual samples of `Replay` (and the tracking
-channel's), with the filtered angle and velocity at the same samples.
+channel's), with the filtered angle, velocity and acceleration at the same samples.
 """
 
 from __future__ import annotations
@@ -12,9 +13,14 @@ import dataclasses
 
 import numpy as np
 import scipy.signal
+import scipy.stats
 
-SEGMENT_S = 1.0  # s, length of the segments ranked by rms
-N_WORST = 5
+from .segments import segment
+from .signals import noise_floor
+
+N_WORST = 8
+MIN_EXCESS = 1.25  # rms over the floor a segment needs to count as above it (the floor is an estimate)
+SIGNIFICANCE = 1e-3  # false-alarm probability of a segment at the floor being called above it
 REVERSAL_WINDOW_S = 0.5  # s either side of a velocity sign change
 
 
@@ -29,6 +35,7 @@ class ChannelSamples:
     v: np.ndarray
     residual: np.ndarray
     dt: float
+    a: np.ndarray | None = None  # rad/s^2 (m/s^2), acceleration
 
 
 def near_reversal(t: np.ndarray, v: np.ndarray, window: float = REVERSAL_WINDOW_S) -> np.ndarray:
@@ -98,30 +105,54 @@ def time_spectrum(r: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return scipy.signal.welch(r - r.mean(), fs=1.0 / dt, nperseg=nper)
 
 
-def worst_segments(samples: list[ChannelSamples], n: int = N_WORST, length_s: float = SEGMENT_S) -> list[dict]:
-    """The n non-overlapping segments of `length_s` with the largest rms residual relative to the
-    channel's overall rms (so channels of different units compete), named by run, channel, times,
-    angle and velocity ranges."""
-    by_channel: dict[str, float] = {}
-    for s in samples:
-        by_channel.setdefault(s.channel, 0.0)
-        by_channel[s.channel] += float(np.sum(s.residual**2))
-    counts = {ch: sum(s.residual.size for s in samples if s.channel == ch) for ch in by_channel}
-    overall = {ch: np.sqrt(by_channel[ch] / max(counts[ch], 1)) for ch in by_channel}
+def _segment_record(s: ChannelSamples, sl: slice, floor: float, tau: float) -> dict:
+    r = s.residual[sl]
+    m = r.size
+    rms = float(np.sqrt(np.mean(r**2)))
+    excess = rms / floor if floor > 0 else float("inf")
+    # chi-square of the segment's energy against the floor's, in effective samples
+    m_eff = max(1.0, m / tau)
+    significant = bool(excess >= MIN_EXCESS and m_eff * excess**2 > scipy.stats.chi2.ppf(1 - SIGNIFICANCE, m_eff))
+    half = 0.5 * s.dt
+    acc = s.a[sl] if s.a is not None else None
+    return {"run": s.run, "channel": s.channel,
+            "t_start": float(max(s.t[sl.start] - half, s.t[0])), "t_end": float(min(s.t[sl.stop - 1] + half, s.t[-1])),
+            "rms": rms, "mean": float(np.mean(r)), "noise_floor": float(floor), "excess_over_floor": float(excess),
+            "significant": significant,
+            "angle_range": [float(np.min(s.theta[sl])), float(np.max(s.theta[sl]))],
+            "velocity_range": [float(np.min(s.v[sl])), float(np.max(s.v[sl]))],
+            "acceleration_range": [float(np.min(acc)), float(np.max(acc))] if acc is not None else None}
+
+
+def channel_segments(s: ChannelSamples, floor: float | None = None) -> list[dict]:
+    """Every segment of one run's residual on one channel (`segments.segment`: change points of its
+    level and variance), in time order, each with its rms, its excess over the run's noise floor and
+    whether that excess is significant (see `worst_segments`)."""
+    if s.residual.size == 0:
+        return []
+    floor = noise_floor(s.residual, s.dt) if floor is None else float(floor)
+    seg = segment(s.residual, s.dt, floor)
+    return [_segment_record(s, sl, seg.floor, seg.tau) for sl in seg.slices]
+
+
+def worst_segments(samples: list[ChannelSamples], n: int = N_WORST,
+                   floors: list[float] | None = None) -> list[dict]:
+    """The n segments most above the noise floor, over every run and channel.
+
+    Each run's residual on each channel is cut where its level or variance changes
+    (`jaxsim.diagnosis.segments`); a segment's excess is its rms over the noise floor of that run's
+    residual (`signals.noise_floor`, or `floors[i]` for samples[i]), a ratio, so channels of
+    different units compete. Ranking: the segments whose excess is significant first (rms at least
+    `MIN_EXCESS` x the floor, and its energy above the floor's at `SIGNIFICANCE` by a chi-square in
+    the segment's effective samples, the length over the residual's integrated autocorrelation time),
+    by excess, largest first; then the others by excess. Each is named by run, channel, times
+    (the segment covers its samples' intervals, t_start to t_end in s), rms, mean, floor, excess and
+    significance, and the ranges of angle, velocity and acceleration over it."""
     segs = []
-    for s in samples:
-        m = max(2, int(round(length_s / s.dt)))
-        for i0 in range(0, max(1, s.residual.size - m + 1), m):
-            sl = slice(i0, min(i0 + m, s.residual.size))
-            rms = float(np.sqrt(np.mean(s.residual[sl] ** 2)))
-            segs.append((rms / max(overall[s.channel], 1e-300), s, sl, rms))
-    segs.sort(key=lambda z: -z[0])
-    out = []
-    for _, s, sl, rms in segs[:n]:
-        out.append({"run": s.run, "channel": s.channel, "t_start": float(s.t[sl][0]), "t_end": float(s.t[sl][-1]),
-                    "rms": rms, "angle_range": [float(np.min(s.theta[sl])), float(np.max(s.theta[sl]))],
-                    "velocity_range": [float(np.min(s.v[sl])), float(np.max(s.v[sl]))]})
-    return out
+    for i, s in enumerate(samples):
+        segs.extend(channel_segments(s, None if floors is None else floors[i]))
+    segs.sort(key=lambda d: (not d["significant"], -d["excess_over_floor"]))
+    return segs[:n]
 
 
 def channel_views(samples: list[ChannelSamples], axis: str) -> dict:

@@ -21,6 +21,19 @@ replays costs about 0.4 s per 25 s of data on this project's CPUs, so a tracking
 diagnosis (runs without `tau_motor`) takes a few minutes where a torque-channel one takes
 under one.
 
+Where the pinion rests in a backlash gap at a run's start is not measured: the closed loop would start
+it where the parameters say (`backlash.initial_contact`, 0 = centred: the value a fit leaves, since the
+effect fits its width only), and a run that in fact starts on a flank (after a move) crosses a different
+part of the gap in the replay than on the stand: a start transient the replay gets wrong, which the
+closed loop carries on (on the backlash demo, at the true parameters with initial_contact 0 the
+tracking residual is 1.8e-7 rad rms, 9x its floor of 2e-8 rad; at the true -1 it is 2.0e-8). So, like
+the kinematic channel's mesh law (`MeshReplay.contact_sign`), each run's replay starts the pinion where
+the data put it (`TrackingReplay.initial_contacts`): at the run's first contact (`Replay.first_contact`,
+from the measured motor torque) the pinion is on the flank that torque pushes to, and before it the
+mesh carries nothing, so the start twist is that flank's, minus the twist the measured angles show from
+the start to the contact (theta_motor / N1 - N2 theta), plus the mesh's compliance at the contact;
+runs without `tau_motor` or `theta_motor` keep the parameters' value.
+
 The table profile is registered in `jaxsim.profiles.PROFILES` under the name
 `measured-reference` when this module is imported (`derot simulate` does not offer
 it: it needs a run's samples).
@@ -34,10 +47,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsim.mechanics import build_mechanics
 from jaxsim.params import as_params
 from jaxsim.profiles import PROFILES
 from jaxsim.simulate import ClosedLoop, initial_carry, run_ticks
 
+from .channels import Replay
 from .signals import decimate
 
 PROFILE = "measured-reference"
@@ -164,15 +179,80 @@ class TrackingReplay:
         self.steps: dict = {}  # forward-difference step per (layout entry, component), set by the first probe
         self.replays = 0  # batched closed-loop replays run
         self.length = max(table_length(p.n) for p in self.preps)  # one table size: one compilation
+        self._mesh = None  # per run: (flank sign, mesh torque at first contact, twist change to it) or None
+
+    # -- the pinion's start in a backlash gap ---------------------------------------------------
+    def _mesh_data(self, params) -> list:
+        """Per run: (s, m, dd) -- the flank s the pinion first meets, the mesh torque m there (N m at the
+        HD output) and the measured twist change dd from the run's start to that contact (rad at the HD
+        output) -- or None where the run has no motor torque or angle (or the model no backlash).
+        Set once: it depends on the configuration's motor side and ratios only, which are not fitted."""
+        if self._mesh is not None:
+            return self._mesh
+        st = self.model.structure
+        usable = [p.tau is not None and p.theta_motor is not None for p in self.preps]
+        if "backlash" not in self.model.effects or not st.has_transmission or not any(usable):
+            self._mesh = [None] * len(self.preps)
+            return self._mesh
+        params = as_params(params)
+        mech = build_mechanics(st, params)
+        e1 = st.index("E1")
+        n1, n2 = float(params["transmission"]["hd_ratio"]), float(mech.n2)
+        j_e1, d_e1 = float(mech.M[e1, e1]), float(mech.D[e1, e1])
+        out = []
+        for p, ok in zip(self.preps, usable, strict=True):
+            if not ok:
+                out.append(None)
+                continue
+            idx, sign = Replay.first_contact(self.model, params, [p], np.array([0, p.n]))
+            ic = int(idx[0])
+            m = n1 * p.tau[ic] - j_e1 * p.am[ic] / n1 - d_e1 * p.vm[ic] / n1
+            d_meas = p.theta_motor / n1 - n2 * p.theta
+            out.append((float(sign[0]), float(m), float(d_meas[ic] - d_meas[0])))
+        self._mesh = out
+        return out
+
+    def initial_contacts(self, params) -> list[float | None]:
+        """Per run, where in the backlash gap its replay starts the pinion (-1 .. 1, `initial_contact`),
+        placed from the data: the twist at the first contact, s half-gap + m / k_mesh, less the measured
+        change dd before it; None: the parameters' value (no backlash width, or no data to place it)."""
+        mesh = self._mesh_data(params)
+        if all(x is None for x in mesh):
+            return list(mesh)
+        params = as_params(params)
+        width = float(params["effects"]["backlash"]["width"])
+        if width <= 0:
+            return [None] * len(mesh)
+        mech = build_mechanics(self.model.structure, params)
+        half, k = 0.5 * float(mech.n2) * width, float(mech.stiffness_mesh)
+        return [None if x is None else float(np.clip(x[0] + (x[1] / k - x[2]) / half, -1.0, 1.0)) for x in mesh]
+
+    def _placed(self, params_list: list) -> list[list]:
+        """[per run][per parameter set]: the parameter sets with the run's initial contact placed."""
+        per_set = [self.initial_contacts(p) for p in params_list]
+        out = []
+        for i in range(len(self.preps)):
+            row = []
+            for p, contacts in zip(params_list, per_set, strict=True):
+                c = contacts[i]
+                if c is not None:
+                    p = as_params(p)
+                    p = p.replace(effects={**p["effects"], "backlash": {**p["effects"]["backlash"],
+                                                                        "initial_contact": np.asarray(c)}})
+                row.append(p)
+            out.append(row)
+        return out
 
     def predicted_many(self, params_list: list, each_run=None) -> list[list[np.ndarray]]:
         """Predicted tracking error theta_ref - reading, full rate: [per parameter set][per run];
-        `each_run(i, n)` is called before run i of n (progress)."""
+        `each_run(i, n)` is called before run i of n (progress). Each run's replay starts the pinion
+        where its data put it in a backlash gap (`initial_contacts`)."""
         per_run = []
+        placed = self._placed(params_list)
         for i, p in enumerate(self.preps):
             if each_run is not None:
                 each_run(i + 1, len(self.preps))
-            per_run.append(replay_tracking_batch(self.model, params_list, p.t, p.theta_ref, self.length))
+            per_run.append(replay_tracking_batch(self.model, placed[i], p.t, p.theta_ref, self.length))
             self.replays += 1
         return [[e[k] for e in per_run] for k in range(len(params_list))]
 

@@ -55,6 +55,15 @@ def test_diagnose_names_direction_dependent_friction(capsys):
     assert result["missing"][:1] == ["friction_asymmetry"]
     assert result["candidates"][0]["effect"] == "friction_asymmetry"
     assert result["candidates"][0]["channel"] == "torque"
+    # Physically impossible fits are not named (the axis's whole friction is about 20 N): position_friction's
+    # Stribeck harmonics would make the level vanish, and nothing else is named beside the asymmetry.
+    by_name = {c["effect"]: c for c in result["candidates"]}
+    assert not by_name["position_friction"]["plausible"] and not by_name["position_friction"]["significant"]
+    assert "would vanish" in by_name["position_friction"]["implausible"]
+    assert result["missing"] == ["friction_asymmetry"]
+    for c in result["candidates"]:
+        assert set(c["stderr"]) == set(c["params"])
+        assert c["plausible"] or not c["significant"]
 
 
 def test_fit_with_asymmetry_reaches_the_published_error_and_the_config_is_usable(capsys, tmp_path):

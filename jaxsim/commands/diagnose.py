@@ -9,6 +9,14 @@ with effective sample counts: score = -(delta BIC), significant above 10. Effect
 forward selection: the best significant one joins the model, the rest are scored
 again. `missing` is empty when nothing is.
 
+A candidate is named only if its fit is physical (inside the bounds its effect declares) and
+identified (its parameters stand out of their standard errors), and only if it explains its channel
+better than the best generic term (a trend or harmonics in angle, velocity terms, acceleration, time
+trends and spectral lines: 'vs generic' is its score less the generic term's). A channel left above
+1.2x its noise floor is reported as unexplained, with the shares of its excess each generic term
+explains and a one-sentence hint: what an effect outside the library would have to look like
+(--effect-file FILE.py adds one you write; docs/diagnosis.md).
+
 Without a torque channel (no tau_motor column) the base refit is skipped, with the
 reason, and the effects are scored on the channels that remain: the tracking channel,
 closed-loop replays, batched (minutes: on EMPS 3 min against 33 s with the torque).
@@ -67,9 +75,18 @@ def run(args) -> int:
     print(table(result["channels"], result["skipped"]))
     print(f"\ncandidates scored on the {' and '.join(result['scored_on'])} channel"
           f"{'s' if len(result['scored_on']) > 1 else ''} (score = -delta BIC, significant above 10):")
-    print(f"{'effect':<20} {'channel':<10} {'explained':>9} {'score':>10}  significant")
+    width = max([20] + [len(c["effect"]) for c in result["candidates"]])
+    print(f"{'effect':<{width}} {'channel':<10} {'explained':>9} {'score':>10} {'vs generic':>10}  significant")
     for c in result["candidates"]:
-        print(f"{c['effect']:<20} {c['channel']:<10} {100 * c['explained_fraction']:>8.1f}% {c['score']:>10.1f}  "
-              f"{'yes' if c['significant'] else 'no'}")
+        why = f" (implausible: {c['implausible']})" if not c["plausible"] else ""
+        print(f"{c['effect']:<{width}} {c['channel']:<10} {100 * c['explained_fraction']:>8.1f}% {c['score']:>10.1f} "
+              f"{c['over_generic']:>10.1f}  {'yes' if c['significant'] else 'no'}{why}")
     print("\nmissing: " + (", ".join(result["missing"]) if result["missing"] else "nothing"))
+    for u in result["unexplained"]:
+        shares = u["signature"]["shares"]
+        top = sorted((g for g in shares if shares[g] is not None), key=lambda g: -shares[g])[:3]
+        print(f"unexplained: {u['channel']} at {u['rms_over_floor']:.2f}x its noise floor "
+              f"({100 * u['excess_fraction']:.0f} % of its energy above the floor); "
+              + ", ".join(f"{g} {100 * shares[g]:.0f} %" for g in top) + " of the excess")
+        print(f"  {u['hint']}")
     return 0

@@ -43,6 +43,7 @@ from jaxsim.model import make_model
 from jaxsim.profiles import PROFILES, evaluate, profile_params
 from jaxsim.simulate import initial_carry, run_ticks
 
+from .demo_outside import OUTSIDE_HIDDEN, outside
 from .tracking import PROFILE, reference_profile
 
 RATE_HZ = 1000.0
@@ -84,6 +85,9 @@ def scenarios() -> dict[str, dict]:
         if name in HIDDEN:
             out[name] = {name: HIDDEN[name]}
     out["pair"] = {n: HIDDEN[n] for n in PAIR}
+    # Effects the library does not define (jaxsim.diagnosis.demo_outside): the diagnosis must say so.
+    for name, hidden in OUTSIDE_HIDDEN.items():
+        out[name.removeprefix("demo_")] = {name: hidden}
     return out
 
 
@@ -118,6 +122,11 @@ def _simulate_batch(model, params, profile_p, keys, n_ticks: int):
 def simulate_scenario(hidden: dict[str, dict], seed: int = 0, config: str = "test_stand",
                       friction_off: dict | None = None) -> tuple[dict[str, dict], dict]:
     """Runs {name: columns} and the truth of one scenario."""
+    with outside(hidden):
+        return _simulate_scenario(hidden, seed, config, friction_off)
+
+
+def _simulate_scenario(hidden, seed, config, friction_off):
     cfg = load_config(config)
     if cfg.effects:
         raise ValueError(f"demo data are made from a configuration without effects; {config} has {list(cfg.effects)}")
@@ -141,6 +150,7 @@ def simulate_scenario(hidden: dict[str, dict], seed: int = 0, config: str = "tes
     truth = {
         "config": cfg.name,
         "hidden_effects": {n: {k: np.asarray(v).tolist() for k, v in params["effects"][n].items()} for n in hidden},
+        "outside_library": [n for n in hidden if n in OUTSIDE_HIDDEN],
         "friction_true": {k: float(v) for k, v in params["friction"].items()},
         "friction_config": {k: e.value for k, e in cfg.sections["friction"].items()},
         "seed": seed,

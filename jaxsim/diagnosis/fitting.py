@@ -305,14 +305,19 @@ class Fitter:
             g = Ja.T @ r
             H = Ja.T @ Ja
             d = np.sqrt(np.maximum(np.diag(H), 1e-300))
+            # Steps only along the directions the data determine: an eigen-direction of the scaled normal matrix
+            # below STEP_CONDITION x the largest (parameters that trade, e.g. Stribeck harmonics seen over a short
+            # arc) is left where it starts, at the neutral value, instead of wandering to values the data cannot
+            # tell from others (truncated Gauss-Newton: the minimum-norm step).
+            if not np.all(np.isfinite(H)):
+                break
+            w, V = np.linalg.eigh(H / np.outer(d, d))
+            kept = w > STEP_CONDITION * max(float(w.max()), 1e-300)
+
+            gv = V.T @ (g / d)
             improved = False
             for _ in range(8):
-                A = H / np.outer(d, d) + lam * np.eye(len(d))
-                try:
-                    step = -np.linalg.solve(A, g / d) / d
-                except np.linalg.LinAlgError:
-                    lam *= 10
-                    continue
+                step = -(V[:, kept] @ (gv[kept] / (w[kept] + lam))) / d
                 x_new = x.copy()
                 x_new[act] += step
                 # The tracking replay's Jacobian comes with the trial while its batch has room (with_trial).
@@ -333,14 +338,39 @@ class Fitter:
         st = self.state(fitted, reference.n_eff)
         Ja = J[:, act]
         dof = max(r.size - int(act.sum()), 1)
-        try:
-            cov_a = np.linalg.pinv(Ja.T @ Ja) * float(r @ r) / dof
-        except np.linalg.LinAlgError:
-            cov_a = np.full((int(act.sum()),) * 2, np.nan)
+        cov_a = covariance(Ja) * float(r @ r) / dof
         cov = np.zeros((x.size, x.size))
         cov[np.ix_(act, act)] = cov_a
         st.x, st.cov, st.layout, st.scales = x, cov, layout, scales
         return st
+
+
+IDENTIFIABLE_CONDITION = 1e-12  # eigenvalues of the scaled normal matrix below this x its largest: not identified
+# Directions of the scaled normal matrix below this x its largest are not stepped along. Measured on Stribeck harmonics
+# seen over 0.06 rad arcs (position_friction on the demo runs): the directions at 1.8e-5 and 9.2e-7 moved a harmonic
+# from 0.1 to -0.75 for 0.1 % of the torque residual's energy (4.5 chi-square units over 3 directions); at 1e-4 they
+# stay at 0.03 and the channel at its floor.
+STEP_CONDITION = 1e-4
+
+
+def covariance(J: np.ndarray) -> np.ndarray:
+    """(J'J)^-1 (unit residual variance) with Marquardt's diagonal scaling; a direction the data do not
+    determine (a scaled eigenvalue below IDENTIFIABLE_CONDITION x the largest, e.g. parameters that
+    trade exactly) keeps a variance of 1 / (IDENTIFIABLE_CONDITION x the largest) in it, so its standard
+    errors say so (a pseudo-inverse would report such a direction as known exactly)."""
+    k = J.shape[1]
+    if k == 0:
+        return np.zeros((0, 0))
+    H = J.T @ J
+    if not np.all(np.isfinite(H)):
+        return np.full((k, k), np.nan)
+    d = np.sqrt(np.diag(H))
+    d = np.maximum(d, max(1e-12 * float(d.max()), 1e-100))  # a parameter the residual does not see: finite, huge
+    w, V = np.linalg.eigh(H / np.outer(d, d))
+    if not w.max() > 0:
+        return np.diag(1.0 / d**2)
+    w = np.maximum(w, IDENTIFIABLE_CONDITION * max(float(w.max()), 1e-300))
+    return (V / w) @ V.T / np.outer(d, d)
 
 
 def bic_score(before: FitState, after: FitState, k: int) -> float:

@@ -46,11 +46,19 @@ from .fitting import (
     parameter_report,
 )
 from .plan import ChannelError, plan_channels, prepared_columns
+from .plausibility import assess, stderr
 from .signals import prepare
+from .signature import RunResidual, best_generic, hint, signature
 from .tracking import TrackingReplay
 from .views import ChannelSamples, channel_views, worst_segments
 
 MAX_MISSING = 4  # effects named at most (forward selection rounds)
+# A candidate is named only when its score on its channel exceeds the best generic term's (jaxsim.diagnosis.signature)
+# by this much (BIC units; it must also be significant against the null, SIGNIFICANCE). At 0 the evidence favours the
+# library effect over any generic description; at 10 the published direction-dependent friction of EMPS (score 9.2
+# above the generic |v| term it is equivalent to) would be refused.
+GENERIC_MARGIN = 0.0
+UNEXPLAINED_RATIO = 1.2  # rms / noise floor above which a channel's residual is reported unexplained
 
 
 @dataclasses.dataclass
@@ -104,7 +112,9 @@ class Analysis:
         ts = self.replay.decimated_time()
         th = self.replay.decimated("theta_f")
         vs = self.replay.decimated("v")
-        return [ChannelSamples(self.preps[i].name, channel, ts[i], th[i], vs[i], r, self.preps[i].dt * self.preps[i].q)
+        acc = self.replay.decimated("a")
+        return [ChannelSamples(self.preps[i].name, channel, ts[i], th[i], vs[i], r, self.preps[i].dt * self.preps[i].q,
+                               a=acc[i])
                 for i, r in zip(self._run_indices(channel), residuals, strict=True)]
 
     def tracking_residuals(self, params, each_run=None) -> tuple[list, list]:
@@ -209,8 +219,14 @@ class Analysis:
         scored: dict[str, dict] = {}
         remaining = list(self.candidates)
         scoring = self.fitter.channels
+        generic_rounds = []
         for round_ in range(1, MAX_MISSING + 1):
             floors = self._floor_energy(current)
+            # The generic terms' best description of the residual, per channel: a library effect must beat it.
+            generic = {ch: self._signature(ch, current) for ch in scoring}
+            generic_best = {ch: best_generic(sig) for ch, sig in generic.items()}
+            generic_rounds.append({"round": round_,
+                                   "terms": {ch: {"group": g, "score": sc} for ch, (g, sc) in generic_best.items()}})
             round_scores = {}
             layouts = {name: effect_layout(name, current.params) for name in remaining}
             progress.expect(sum(1 for lay in layouts.values() if lay))
@@ -235,15 +251,25 @@ class Analysis:
                 excess = current.rss[channel] - floors[channel]
                 of_excess = (current.rss[channel] - st.rss[channel]) / excess if excess > 0 else 0.0
                 rep = parameter_report(st)
+                plausible, why = assess(st, name)
+                # Against the best generic term on the channel the candidate explains most, on that channel alone,
+                # with the candidate's own parameters counted (the generic terms are fitted without the base: the
+                # base-like ones are themselves what a base refit would move).
+                on_channel = bic_score(_only(current, channel), _only(st, channel), len(effect_layout_size(lay, name)))
                 round_scores[name] = {"effect": name, "channel": channel, "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
-                                      "score": score, "significant": False,
+                                      "score": score, "over_generic": on_channel - max(generic_best[channel][1], 0.0),
+                                      "significant": False, "plausible": plausible,
+                                      **({"implausible": why} if why else {}),
                                       "params": {k2.split(".", 1)[1]: v["value"] for k2, v in rep.items()
-                                                 if k2.split(".", 1)[0] == name}}
+                                                 if k2.split(".", 1)[0] == name},
+                                      "stderr": stderr(rep, name)}
             for name, entry in round_scores.items():
                 if name not in scored or not scored[name]["significant"]:
                     scored[name] = entry
-            eligible = [e for e in round_scores.values() if e["excess_explained"] >= MIN_EXCESS_EXPLAINED]
+            # Named only if physical and identified, explaining enough of the excess, and beating the generic terms.
+            eligible = [e for e in round_scores.values() if e["plausible"]
+                        and e["excess_explained"] >= MIN_EXCESS_EXPLAINED and e["over_generic"] > GENERIC_MARGIN]
             best = max(eligible, key=lambda e: e["score"], default=None)
             if best is None or best["score"] <= SIGNIFICANCE:
                 break
@@ -284,7 +310,29 @@ class Analysis:
             "missing": selected,
             # The channels once the named effects are fitted with the base (the last selection round).
             "fitted": {ch: s.as_dict() for ch, s in st_named.stats.items()},
+            "generic_terms": generic_rounds,
+            "unexplained": self._unexplained(current, scoring),
         }
+
+    def _run_residuals(self, channel: str, residuals: list) -> list[RunResidual]:
+        return [RunResidual(s.t, s.theta, s.v, s.a, np.asarray(s.residual), s.dt) for s in self._samples(channel, residuals)]
+
+    def _signature(self, channel: str, st: FitState) -> dict:
+        return signature(self._run_residuals(channel, st.residuals[channel]), self.axis, st.floor_energy[channel],
+                         st.n_eff[channel])
+
+    def _unexplained(self, st: FitState, channels) -> list[dict]:
+        """The channels whose residual stays above UNEXPLAINED_RATIO x its floor: how much, and its signature."""
+        out = []
+        for ch in channels:
+            ratio = float(np.sqrt(st.rss[ch] / max(st.floor_energy[ch], 1e-300)))
+            if ratio <= UNEXPLAINED_RATIO:
+                continue
+            sig = self._signature(ch, st)
+            out.append({"channel": ch, "excess_fraction": sig["excess_fraction"], "rms_over_floor": ratio,
+                        "signature": {"shares": sig["shares"], "lines_hz": sig["lines_hz"]},
+                        "hint": hint(ch, sig, self.axis)})
+        return out
 
     def _floor_energy(self, st: FitState) -> dict[str, float]:
         """n floor^2 per channel: the residual energy a perfect model would leave."""
@@ -358,6 +406,17 @@ class Analysis:
     def _with_units(self, report: dict) -> dict:
         """parameter_report entries with their unit on this configuration's axis."""
         return {label: {**entry, "unit": parameter_unit(label, self.axis)} for label, entry in report.items()}
+
+
+def effect_layout_size(layout, name: str) -> list[int]:
+    """The fit coordinates of effect `name` in `layout` (one per scalar fitted)."""
+    return [c for e in layout if e.group == name for c in range(e.width)]
+
+
+def _only(st: FitState, channel: str) -> FitState:
+    """`st` reduced to one channel (for a score on that channel alone)."""
+    return dataclasses.replace(st, rss={channel: st.rss[channel]}, n={channel: st.n[channel]},
+                               n_eff={channel: st.n_eff[channel]})
 
 
 def _with_base(name: str) -> bool:

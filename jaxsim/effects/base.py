@@ -118,6 +118,18 @@ class Effect:
         """A message if the parameters are inconsistent or non-physical, else None."""
         return None
 
+    def implausible(self, p: dict) -> str | None:
+        """Why fitted parameters `p` are physically impossible, or None. The diagnosis never names an effect
+        whose fit is (jaxsim.diagnosis.plausibility). The default: a value outside its parameter's `bounds`;
+        an effect adds conditions on several parameters together (super() first)."""
+        for key, spec in self.parameters.items():
+            if key in p and spec.outside(p[key]):
+                values = jnp.ravel(jnp.asarray(p[key]))
+                lo, hi = spec.bounds
+                worst = values[jnp.argmax(jnp.maximum(lo - values, values - hi))]
+                return f"{key} = {float(worst):.4g} {spec.unit} outside its bounds [{lo:g}, {hi:g}]"
+        return None
+
     def friction_levels(self, p: dict, ctx: EffectContext, levels: dict) -> dict:
         return levels
 

@@ -14,6 +14,8 @@ curve per sector, as the seed recommends).
 
 import math
 
+import jax.numpy as jnp
+
 from .base import Effect, Param, fourier, harmonics, periodic_interp, same_length
 
 _K = 4  # harmonics carried by default
@@ -25,10 +27,10 @@ class PositionFriction(Effect):
     summary = "Coulomb and Stribeck levels periodic in bearing angle (Fourier + sector table)"
     levels_per_tick = True  # angle / time only: once per controller period (Effect.levels_per_tick)
     parameters = {
-        "coulomb_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fc"),
-        "coulomb_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fc"),
-        "stiction_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fs"),
-        "stiction_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fs"),
+        "coulomb_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fc", (-1.0, 1.0)),
+        "coulomb_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fc", (-1.0, 1.0)),
+        "stiction_cos": Param((0.0,) * _K, "1", "relative cos harmonics k=1..K of Fs", (-1.0, 1.0)),
+        "stiction_sin": Param((0.0,) * _K, "1", "relative sin harmonics k=1..K of Fs", (-1.0, 1.0)),
         "sector_coulomb": Param((1.0,) * _S, "1", "Fc factor per equal sector, from 0 rad", (0.0, math.inf)),
         "sector_stiction": Param((1.0,) * _S, "1", "Fs factor per equal sector, from 0 rad", (0.0, math.inf)),
     }
@@ -40,6 +42,15 @@ class PositionFriction(Effect):
         if (p["sector_coulomb"] < 0).any() or (p["sector_stiction"] < 0).any():
             return "sector factors must be >= 0"
         return (same_length(p, "coulomb_cos", "coulomb_sin") or same_length(p, "stiction_cos", "stiction_sin"))
+
+    def implausible(self, p):
+        # A level that vanishes somewhere on the circle is not friction: the harmonics' amplitudes must sum below 1
+        # (then 1 + fourier > 0 at every angle).
+        for level in ("coulomb", "stiction"):
+            total = float(jnp.sum(jnp.hypot(p[f"{level}_cos"], p[f"{level}_sin"])))
+            if total >= 1.0:
+                return f"{level} harmonics' amplitudes sum to {total:.3g} >= 1: the level would vanish at some angle"
+        return super().implausible(p)
 
     def friction_levels(self, p, ctx, levels):
         basis = harmonics(ctx.theta, max(p["coulomb_cos"].shape[-1], p["stiction_cos"].shape[-1]))

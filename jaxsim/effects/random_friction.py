@@ -63,6 +63,14 @@ class RandomFriction(Effect):
             return f"at most {TABLE_POINTS // 2 - 1} deviates"
         return None
 
+    def implausible(self, p):
+        # A field of relative rms 1 or more would make the level vanish over much of the raceway.
+        if p["deviates_cos"].shape[-1]:
+            rms = float(jnp.sqrt(jnp.mean(self.table(p) ** 2)))
+            if rms >= 1.0:
+                return f"the fitted field's relative rms is {rms:.3g} >= 1: the friction level would vanish"
+        return super().implausible(p)
+
     def diagnosis_overrides(self, t_max):
         zeros = [0.0] * DIAGNOSIS_HARMONICS
         return {"amplitude": DIAGNOSIS_AMPLITUDE, "correlation_length": DIAGNOSIS_CORRELATION,

@@ -1,0 +1,85 @@
+"""Beyond the library: an effect the library does not define is reported unexplained with the right
+signature, and fitted from a file the user writes; a true library effect of a form the demo data do not
+use is fitted home. Oracles: the generator's truth (jaxsim.diagnosis.demo, demo_outside)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxsim.config import load_config
+from jaxsim.diagnosis import Analysis
+from jaxsim.diagnosis.demo import HIDDEN, as_runs, scenarios, simulate_scenario
+from jaxsim.diagnosis.demo_outside import OUTSIDE_HIDDEN
+from jaxsim.effects import REGISTRY
+from jaxsim.effects.user_files import load_effect_file, unload_effect_file
+
+CONFIG = load_config("test_stand")
+TUTORIAL_EFFECT = Path(__file__).resolve().parents[1] / "docs" / "diagnosis" / "cable_wrap.py"
+
+
+@pytest.fixture(scope="module")
+def cable_wrap_runs():
+    runs, truth = simulate_scenario(scenarios()["cable_wrap"], seed=1)
+    assert truth["outside_library"] == ["demo_cable_wrap"]
+    assert "demo_cable_wrap" not in REGISTRY  # registered only while the demo simulated it
+    return as_runs(runs), truth
+
+
+def test_an_effect_outside_the_library_is_unexplained_not_blamed(cable_wrap_runs):
+    runs, _ = cable_wrap_runs
+    result = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()
+    assert result["missing"] == []  # no library effect named for the cable wrap
+    assert not any(c["significant"] for c in result["candidates"])
+    torque = next(u for u in result["unexplained"] if u["channel"] == "torque")
+    assert torque["rms_over_floor"] > 3  # the residual the library leaves
+    shares = torque["signature"]["shares"]
+    assert shares["angle_trend"] > 0.95  # a spring in the angle ...
+    assert shares["direction"] < 0.3 and shares["velocity_sign"] < 0.1  # ... the same in both directions
+    assert "spring-like" in torque["hint"] and "the same in both directions" in torque["hint"]
+    for c in result["candidates"]:  # every candidate says whether its fit is physical, with standard errors
+        assert set(c["stderr"]) == set(c["params"]) and isinstance(c["plausible"], bool)
+        assert c["plausible"] or not c["significant"]
+
+
+def test_the_users_effect_file_fits_it_home(cable_wrap_runs):
+    runs, truth = cable_wrap_runs
+    assert load_effect_file(TUTORIAL_EFFECT) == ["cable_wrap"]
+    try:
+        analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
+        result, steps, _ = analysis.fit(["cable_wrap"])
+    finally:
+        unload_effect_file(TUTORIAL_EFFECT)
+    assert "cable_wrap" not in REGISTRY
+    true = truth["hidden_effects"]["demo_cable_wrap"]
+    assert result["params"]["cable_wrap.stiffness"]["value"] == pytest.approx(true["stiffness"], rel=0.03)
+    assert result["params"]["cable_wrap.relaxed_angle"]["value"] == pytest.approx(true["relaxed_angle"], abs=0.02)
+    for channel, stats in steps[-1].stats.items():
+        assert stats.rms <= 1.5 * stats.noise_floor, (channel, stats)
+    assert steps[1].stats["torque"].rms > 3 * steps[1].stats["torque"].noise_floor  # the refit alone did not
+
+
+# Position-dependent friction in forms the demo data do not use: harmonics of other orders and phases, on the
+# Coulomb and Stribeck levels together, alone and with backlash.
+OTHER_FORM = {"coulomb_cos": [0.06, 0.0, 0.05, 0.0], "coulomb_sin": [0.0, 0.09, 0.0, 0.0],
+              "stiction_cos": [0.0, 0.0, 0.07, 0.0], "stiction_sin": [0.1, 0.0, 0.0, 0.0]}
+assert OTHER_FORM != HIDDEN["position_friction"] and set(OUTSIDE_HIDDEN).isdisjoint(REGISTRY)
+
+
+@pytest.mark.parametrize("hidden", [{"position_friction": OTHER_FORM},
+                                    {"position_friction": OTHER_FORM, "backlash": HIDDEN["backlash"]}],
+                         ids=["alone", "with_backlash"])
+def test_a_true_effect_of_another_form_fits_home(hidden):
+    runs, _ = simulate_scenario(hidden, seed=2)
+    runs = as_runs(runs)
+    result = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()
+    assert sorted(result["missing"]) == sorted(hidden)
+    for channel, stats in result["fitted"].items():
+        assert stats["rms"] <= 1.3 * stats["noise_floor"], (channel, result["fitted"])
+    assert result["unexplained"] == []
+    fitted = next(c for c in result["candidates"] if c["effect"] == "position_friction")
+    # The Coulomb harmonics (seen over whole revolutions) come back; the Stribeck ones, seen over the slow runs'
+    # 0.06 rad only, are not identified and stay near neutral instead of wandering (plausible).
+    np.testing.assert_allclose(fitted["params"]["coulomb_cos"], OTHER_FORM["coulomb_cos"], atol=0.01)
+    np.testing.assert_allclose(fitted["params"]["coulomb_sin"], OTHER_FORM["coulomb_sin"], atol=0.01)
+    assert fitted["plausible"]

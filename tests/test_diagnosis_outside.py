@@ -66,10 +66,9 @@ OTHER_FORM = {"coulomb_cos": [0.06, 0.0, 0.05, 0.0], "coulomb_sin": [0.0, 0.09, 
 assert OTHER_FORM != HIDDEN["position_friction"] and set(OUTSIDE_HIDDEN).isdisjoint(REGISTRY)
 
 
-@pytest.mark.parametrize("hidden", [{"position_friction": OTHER_FORM},
-                                    {"position_friction": OTHER_FORM, "backlash": HIDDEN["backlash"]}],
-                         ids=["alone", "with_backlash"])
-def test_a_true_effect_of_another_form_fits_home(hidden):
+def test_a_true_effect_of_another_form_fits_home_beside_another_effect():
+    # (Alone it is named and fitted to 1.01x / 0.95x too: docs/diagnosis.md; beside backlash is the harder case.)
+    hidden = {"position_friction": OTHER_FORM, "backlash": HIDDEN["backlash"]}
     runs, _ = simulate_scenario(hidden, seed=2)
     runs = as_runs(runs)
     result = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()

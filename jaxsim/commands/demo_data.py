@@ -4,8 +4,9 @@ Each scenario is a directory of runs (constant +-0.3 rad/s over a full revolutio
 constant +-0.01 rad/s, reversals, the sine-velocity profile; 1 kHz, sensor noise as
 configured, the friction 5-10 % off the configuration) with one or two effects hidden
 in the plant; the truth goes to truth.json, apart from the runs. Scenarios: none,
-one per registered effect, pair (position_friction + backlash), or custom effects
-with --effect.
+one per registered effect, pair (position_friction + backlash), cable_wrap and
+thermal_drift (effects the library does not define: diagnose should report them
+unexplained, docs/diagnosis.md), or custom effects with --effect.
 
 Examples:
   derot demo-data out/demo                      # every scenario
@@ -22,7 +23,8 @@ HELP = "simulate test-stand runs with hidden effects (truth written separately)"
 def add_arguments(p):
     p.add_argument("outdir", metavar="OUTDIR", help="directory for the scenarios (one subdirectory each)")
     p.add_argument("--scenario", action="append", default=[], metavar="NAME",
-                   help="scenario to write (repeatable): none, pair or an effect name; default: all")
+                   help="scenario to write (repeatable): none, pair, an effect name, or cable_wrap / thermal_drift "
+                        "(outside the library); default: all")
     p.add_argument("--effect", action="append", default=[], metavar="NAME[:key=value,...]",
                    help="hide these effects instead (repeatable), written as scenario 'custom'")
     from .simulate import seed

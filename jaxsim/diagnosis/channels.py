@@ -320,16 +320,21 @@ class Replay:
         n = self.ratio(params)
         return [p.theta_motor / n - p.theta for p in self.preps]
 
-    def reduce(self, x: np.ndarray, channel: str) -> list[np.ndarray]:
-        """Full-rate concatenated samples (axis 0; columns allowed) -> per run of the channel decimated,
-        trimmed; for the kinematic channel the per-run mean (encoder zero) removed."""
+    def reduce(self, x: np.ndarray, channel: str, axis: int = 0) -> list[np.ndarray]:
+        """Full-rate concatenated samples (along `axis`; other axes allowed) -> per run of the channel
+        decimated, trimmed; for the kinematic channel the per-run mean (encoder zero) removed."""
         out = []
+        x = np.asarray(x)
+
+        def along(sl):  # an index taking `sl` along `axis`
+            return (slice(None),) * (axis % x.ndim) + (sl,)
+
         for i in self.runs[channel]:
             p = self.preps[i]
-            seg = np.asarray(x[self.bounds[i]:self.bounds[i + 1]])
-            d = decimate(seg, p.q)[self.keep[i]]
+            seg = x[along(slice(self.bounds[i], self.bounds[i + 1]))]
+            d = decimate(seg, p.q, axis=axis)[along(self.keep[i])]
             if channel == "kinematic":
-                d = d - d.mean(axis=0)
+                d = d - d.mean(axis=axis, keepdims=True)
             out.append(d)
         return out
 

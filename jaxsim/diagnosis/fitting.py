@@ -171,13 +171,14 @@ def base_layout(model, params, channels) -> tuple[Entry, ...]:
 
 @partial(jax.jit, static_argnames=("model", "layout", "has_motor"))
 def _pred_and_jac(model, layout, has_motor, x, scales, params, data):
-    """Predictions and their Jacobian in x (forward mode; the primal computed once, as jacfwd's aux)."""
+    """Predictions and their Jacobian in x, transposed: (parameters, samples) per channel, the layout its
+    decimation filters fastest in (forward mode; the primal computed once, as jacfwd's aux)."""
     def f(x):
         out = predict_channels(model, apply_layout(layout, x, scales, params), data, has_motor)
         return out, out
 
     jac, pred = jax.jacfwd(f, has_aux=True)(x)
-    return pred, jac
+    return pred, tuple(j.T for j in jac)
 
 
 @dataclasses.dataclass
@@ -239,11 +240,10 @@ class Fitter:
             if ch not in channels:
                 continue
             k = PREDICTION_INDEX[ch]
-            both = np.column_stack([measured[ch] - np.asarray(pred[k])]
-                                   + ([] if jac is None else [-np.asarray(jac[k])]))
-            red = np.concatenate(self.replay.reduce(both, ch)) * weights[ch]
-            rows.append(red[:, 0])
-            jrows.append(red[:, 1:])
+            rows.append(np.concatenate(self.replay.reduce(measured[ch] - np.asarray(pred[k]), ch)) * weights[ch])
+            if jac is not None:  # (parameters, samples): decimated along the samples, the rows contiguous
+                jrows.append(-np.concatenate(self.replay.reduce(np.asarray(jac[k]), ch, axis=-1), axis=-1).T
+                             * weights[ch])
         return np.concatenate(rows), (None if jac is None else np.concatenate(jrows))
 
     def _tracking_evaluator(self, layout, scales, params, weight):
@@ -326,6 +326,17 @@ class Fitter:
                 if np.isfinite(cost_new) and cost_new < cost:
                     rel = (cost - cost_new) / max(cost, 1e-300)
                     if J_new is None and rel >= 1e-5 and it + 1 < max_iter:
+                        # Where the model was linear over the step (the cost fell as the Gauss-Newton model said),
+                        # the next step's gain, from the Jacobian at hand, tells whether the fit is done: an effect
+                        # linear in its parameters then stops without a second Jacobian (most of a fit's time).
+                        predicted = float(-(g @ step) - 0.5 * step @ (H @ step))  # Gauss-Newton model's fall / 2
+                        linear = abs((cost - cost_new) - 2 * predicted) <= 1e-3 * abs(2 * predicted)
+                        g_new = Ja.T @ r_new
+                        gain = float(g_new @ (V[:, kept] @ ((V[:, kept].T @ (g_new / d)) / w[kept]) / d))
+                        if linear and gain < 1e-5 * cost_new:
+                            x, r, cost = x_new, r_new, cost_new
+                            improved, rel = True, 0.0
+                            break
                         J_new = evaluate(x_new)[1]  # the fit goes on from here
                     x, r, J, cost = x_new, r_new, (J_new if J_new is not None else J), cost_new
                     lam = max(lam / 10, 1e-9)

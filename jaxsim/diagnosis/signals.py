@@ -75,9 +75,11 @@ def _decimation_sos(f: int) -> np.ndarray:
     return scipy.signal.cheby1(8, 0.05, 0.8 / f, output="sos")
 
 
-def decimate(x: np.ndarray, q: int) -> np.ndarray:
-    """Parallel decimation along axis 0 (zero-phase Chebyshev anti-alias filter), q = 1: unchanged.
-    The same numbers as scipy.signal.decimate(x, f, axis=0, zero_phase=True) stage by stage."""
+def decimate(x: np.ndarray, q: int, axis: int = 0) -> np.ndarray:
+    """Parallel decimation along `axis` (zero-phase Chebyshev anti-alias filter), q = 1: unchanged.
+    The same numbers as scipy.signal.decimate(x, f, axis=axis, zero_phase=True) stage by stage. (Many
+    signals at once, e.g. a Jacobian's columns: rows of a C-ordered array along axis -1 filter several
+    times faster than columns along axis 0.)"""
     if q <= 1:
         return np.asarray(x, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -86,7 +88,8 @@ def decimate(x: np.ndarray, q: int) -> np.ndarray:
     # scipy recommends factors <= 13 per stage.
     while remaining > 1:
         f = next(f for f in range(min(remaining, 13), 1, -1) if remaining % f == 0)
-        out = scipy.signal.sosfiltfilt(_decimation_sos(f), out, axis=0)[::f]
+        filtered = scipy.signal.sosfiltfilt(_decimation_sos(f), out, axis=axis)
+        out = filtered[(slice(None),) * (axis % filtered.ndim) + (slice(None, None, f),)]
         remaining //= f
     return out
 

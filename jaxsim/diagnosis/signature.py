@@ -250,11 +250,13 @@ def hint(channel: str, sig: dict, axis: str) -> str:
     angle = "angle" if axis == "rotary" else "position"
     # The group with the best score leads (a per-run time trend, with its many columns, does not win over a
     # trend in angle that fits as well with four); shares alone would let the most flexible group lead.
+    # Among the groups that explain at least 30 % of the excess.
     scores = sig["scores"]
-    ranked = sorted((g for g in PARAMETRIC if g in s), key=lambda g: -scores.get(g, -np.inf))
-    if not ranked or s[ranked[0]] < 0.3:
+    ranked = sorted((g for g in PARAMETRIC if g in s and s[g] >= 0.3), key=lambda g: -scores.get(g, -np.inf))
+    if not ranked:
+        most = max((g for g in PARAMETRIC if g in s), key=lambda g: s[g], default=None)
         return (f"a {what} error that follows none of {angle}, velocity, acceleration or time "
-                f"(best: {ranked[0] if ranked else 'none'}, {100 * s.get(ranked[0], 0) if ranked else 0:.0f} % of the excess): "
+                f"(most: {most or 'none'}, {100 * s.get(most, 0.0):.0f} % of the excess): "
                 "short events or broadband; see compare's worst segments")
     top = ranked[0]
     # Does it change with the direction of motion at the same angle? direction beats its direction-blind twin.

@@ -21,7 +21,9 @@ The long methods take `progress` (`jaxsim.progress.Steps`) and name their steps 
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
+import os
 
 import jax
 import numpy as np
@@ -59,6 +61,7 @@ MAX_MISSING = 4  # effects named at most (forward selection rounds)
 # above the generic |v| term it is equivalent to) would be refused.
 GENERIC_MARGIN = 0.0
 UNEXPLAINED_RATIO = 1.2  # rms / noise floor above which a channel's residual is reported unexplained
+FIT_THREADS = min(2, os.cpu_count() or 1)  # candidates fitted at once (diagnose)
 
 
 @dataclasses.dataclass
@@ -230,19 +233,14 @@ class Analysis:
             round_scores = {}
             layouts = {name: effect_layout(name, current.params) for name in remaining}
             progress.expect(sum(1 for lay in layouts.values() if lay))
-            for name in remaining:
-                lay = layouts[name]
-                if not lay:
-                    continue
-                progress(f"round {round_}: {name} ({', '.join(scoring)})")
-                # An effect whose torque trades with the base's (one that changes the friction levels, or says
-                # Effect.fit_with_base) is scored with the base refitted beside it, on every channel: the base
-                # refit has already absorbed part of it, and against that distorted base a more flexible effect
-                # would win by fitting the distortion. Its score counts the base's parameters too (a refit of the
-                # base on the kinematic channel would otherwise be a free gain credited to the effect).
-                if _with_base(name):
-                    lay = layout_base + lay
-                st = self.fitter.fit(current.params, lay, reference=current, max_iter=6, progress=progress)
+            # An effect whose torque trades with the base's (one that changes the friction levels, or says
+            # Effect.fit_with_base) is scored with the base refitted beside it, on every channel: the base
+            # refit has already absorbed part of it, and against that distorted base a more flexible effect
+            # would win by fitting the distortion. Its score counts the base's parameters too (a refit of the
+            # base on the kinematic channel would otherwise be a free gain credited to the effect).
+            todo = [(name, (layout_base + layouts[name]) if _with_base(name) else layouts[name])
+                    for name in remaining if layouts[name]]
+            for name, lay, st in self._fit_candidates(todo, current, round_, scoring, progress):
                 k = int(st.x.size)
                 score = bic_score(current, st, k)
                 explained = {ch: 1.0 - st.rss[ch] / current.rss[ch] if current.rss[ch] > 0 else 0.0
@@ -313,6 +311,33 @@ class Analysis:
             "generic_terms": generic_rounds,
             "unexplained": self._unexplained(current, scoring),
         }
+
+    def _fit_candidates(self, todo, current: FitState, round_: int, scoring, progress):
+        """(name, layout, fitted state) of each candidate, in the order they finish. The replay channels' fits
+        run FIT_THREADS at a time (JAX and scipy's filters release the GIL: one fit's sequential replay keeps
+        one core busy); the tracking channel's (a closed-loop batch whose difference steps are kept between
+        fits) one at a time."""
+        threads = FIT_THREADS if self.fitter.tracking is None else 1
+
+        def fit(item):
+            name, lay = item
+            return name, lay, self.fitter.fit(current.params, lay, reference=current, max_iter=6,
+                                              progress=progress if threads == 1 else None)
+
+        if threads == 1:
+            for item in todo:
+                progress(f"round {round_}: {item[0]} ({', '.join(scoring)})")
+                yield fit(item)
+            return
+        pool = concurrent.futures.ThreadPoolExecutor(threads)
+        try:
+            futures = [pool.submit(fit, item) for item in todo]
+            for future in concurrent.futures.as_completed(futures):
+                name, lay, st = future.result()
+                progress(f"round {round_}: {name} ({', '.join(scoring)})")
+                yield name, lay, st
+        finally:  # an error or Ctrl-C: the fits not started are dropped, the running ones finish
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def _run_residuals(self, channel: str, residuals: list) -> list[RunResidual]:
         return [RunResidual(s.t, s.theta, s.v, s.a, np.asarray(s.residual), s.dt) for s in self._samples(channel, residuals)]

@@ -40,6 +40,7 @@ ANGLE_HARMONICS = 8  # per-revolution harmonics of the angle_periodic and direct
 TREND_DEGREE = 3  # Legendre degree of angle_trend
 MAX_LINES = 4  # spectral lines tried in time_lines
 LINE_FACTOR = 20.0  # a line stands this many times above the spectrum's median
+HINT_SHARE_TOLERANCE = 0.03  # the hint names the simplest group explaining this close to the most
 REPEAT_BINS = 256  # angle bins of the repeatability test (fewer where the samples are few)
 PARAMETRIC = ("angle_periodic", "angle_trend", "velocity_odd", "velocity_even", "velocity_sign", "acceleration",
               "offset", "time_trend", "time_lines", "direction")
@@ -208,7 +209,7 @@ def signature(runs: list[RunResidual], axis: str, floor_energy: float, n_eff: fl
     rss0 = float(r @ r)
     excess = max(rss0 - floor_energy, 0.0)
     lines = spectral_lines(runs)
-    shares, scores = {}, {}
+    shares, scores, columns = {}, {}, {}
     log_n = np.log(max(n_eff, 2.0))
     # The base's own terms (a friction level against the motion, viscous, inertia) fitted beside every other group,
     # as a library candidate is fitted with the base beside it: the base refit has absorbed part of a missing
@@ -227,8 +228,9 @@ def signature(runs: list[RunResidual], axis: str, floor_energy: float, n_eff: fl
             rss, k = _rss_fit(cols + nuisance, r)
             shares[g] = float(np.clip((rss_base - rss) / excess_base, 0.0, 1.0)) if excess_base > 0 else 0.0
         scores[g] = float(-(n_eff * np.log(max(rss, 1e-300) / max(rss0, 1e-300)) + k * log_n))
+        columns[g] = len(cols)
     shares["repeatability"] = _repeatability_share(runs, axis, floor_energy) if excess > 0 else 0.0
-    return {"shares": shares, "scores": scores, "lines_hz": lines,
+    return {"shares": shares, "scores": scores, "columns": columns, "lines_hz": lines,
             "excess_fraction": float(excess / rss0) if rss0 > 0 else 0.0}
 
 
@@ -250,9 +252,14 @@ def hint(channel: str, sig: dict, axis: str) -> str:
     angle = "angle" if axis == "rotary" else "position"
     # The group with the best score leads (a per-run time trend, with its many columns, does not win over a
     # trend in angle that fits as well with four); shares alone would let the most flexible group lead.
-    # Among the groups that explain at least 30 % of the excess.
-    scores = sig["scores"]
-    ranked = sorted((g for g in PARAMETRIC if g in s and s[g] >= 0.3), key=lambda g: -scores.get(g, -np.inf))
+    # The largest share leads (at least 30 %), ties within HINT_SHARE_TOLERANCE to the group with the fewest columns
+    # (a friction level explains as much as the direction x angle harmonics that contain it). Not the score: on a
+    # smooth residual the effective sample count is small and the score then favours the group with fewest
+    # columns even where it explains much less (a drift in time that also shows in runs that barely move).
+    columns = sig.get("columns", {})
+    best_share = max((s[g] for g in PARAMETRIC if g in s), default=0.0)
+    ranked = sorted((g for g in PARAMETRIC if g in s and s[g] >= max(0.3, best_share - HINT_SHARE_TOLERANCE)),
+                    key=lambda g: (columns.get(g, 0), -s[g]))
     if not ranked:
         most = max((g for g in PARAMETRIC if g in s), key=lambda g: s[g], default=None)
         return (f"a {what} error that follows none of {angle}, velocity, acceleration or time "

@@ -15,6 +15,7 @@ need not sum to one):
     time_lines       cos, sin 2 pi f t at the residual's spectral lines, per run
     direction        sign(v) x (1, the angle harmonics) (rotary) or sign(v) x P0..P3 (linear)
                                                                           (changes with the direction at one angle)
+    direction_time   sign(v) x Legendre P0..P2 of time, per run           (a friction-like level drifting in time)
     repeatability    the residual binned by angle, fitted on half the runs, tested on the others
                      (cross-validated: is it the same at the same angle?)
 
@@ -43,7 +44,7 @@ LINE_FACTOR = 20.0  # a line stands this many times above the spectrum's median
 HINT_SHARE_TOLERANCE = 0.03  # the hint names the simplest group explaining this close to the most
 REPEAT_BINS = 256  # angle bins of the repeatability test (fewer where the samples are few)
 PARAMETRIC = ("angle_periodic", "angle_trend", "velocity_odd", "velocity_even", "velocity_sign", "acceleration",
-              "offset", "time_trend", "time_lines", "direction")
+              "offset", "time_trend", "time_lines", "direction", "direction_time")
 GROUPS = PARAMETRIC + ("repeatability",)
 BASE_LIKE = ("velocity_sign", "velocity_odd", "acceleration")  # what the base refit (Fc, Fv, inertia) can still move
 
@@ -141,6 +142,9 @@ def _columns(group: str, runs: list[RunResidual], axis: str, lines_hz: list[floa
         return per_run(lambda r: _legendre(r.t, r.t[0], r.t[-1], (1, 2)) if r.t.size > 3 else [])
     if group == "time_lines":
         return per_run(lambda r: [f(2 * np.pi * hz * r.t) for hz in lines_hz for f in (np.cos, np.sin)])
+    if group == "direction_time":  # a friction-like level drifting within each run
+        return per_run(lambda r: [np.tanh(r.v / (5e-3 * vmax)) * c for c in _legendre(r.t, r.t[0], r.t[-1], (0, 1, 2))]
+                       if r.t.size > 3 else [])
     if group == "direction":
         sign = np.tanh(v / (5e-3 * vmax))
         base = [np.ones_like(th)] + (_harmonics(th, ANGLE_HARMONICS) if rotary
@@ -293,6 +297,9 @@ def hint(channel: str, sig: dict, axis: str) -> str:
         return f"a {what} proportional to the acceleration: an inertia the model has wrong"
     if top == "offset":
         return f"a constant {what} offset in every run: a sensor bias or a static load"
+    if top == "direction_time":
+        return (f"a {what} that changes sign with the direction of motion and drifts with time within each run: a "
+                "drag that follows a temperature or a warming lubricant")
     if top == "time_trend":
         return (f"a {what} that drifts with time within each run, not with {angle} or velocity: a temperature or a "
                 "slowly changing load")

@@ -62,6 +62,7 @@ MAX_MISSING = 4  # effects named at most (forward selection rounds)
 GENERIC_MARGIN = 0.0
 UNEXPLAINED_RATIO = 1.2  # rms / noise floor above which a channel's residual is reported unexplained
 FIT_THREADS = min(2, os.cpu_count() or 1)  # candidates fitted at once (diagnose)
+SCREEN_EXCESS = 0.05  # share of the excess a candidate must take (or a positive score) to be refitted next round
 
 
 @dataclasses.dataclass
@@ -254,7 +255,8 @@ class Analysis:
                 # with the candidate's own parameters counted (the generic terms are fitted without the base: the
                 # base-like ones are themselves what a base refit would move).
                 on_channel = bic_score(_only(current, channel), _only(st, channel), len(effect_layout_size(lay, name)))
-                round_scores[name] = {"effect": name, "channel": channel, "explained_fraction": explained[channel],
+                round_scores[name] = {"effect": name, "round": round_, "channel": channel,
+                                      "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
                                       "score": score, "over_generic": on_channel - max(generic_best[channel][1], 0.0),
                                       "significant": False, "plausible": plausible,
@@ -274,7 +276,11 @@ class Analysis:
             best["significant"] = True
             scored[best["effect"]] = best
             selected.append(best["effect"])
-            remaining.remove(best["effect"])
+            # The next round refits the candidates this one found some evidence for: a positive score, or a share of
+            # the excess (an effect under a larger one still takes its part of the residual); the others keep this
+            # round's entry. On 50 minutes of 200 Hz data the second round took 40 s of 150.
+            remaining = [n for n in remaining if n != best["effect"] and n in round_scores
+                         and (round_scores[n]["score"] > 0 or round_scores[n]["excess_explained"] >= SCREEN_EXCESS)]
             # The named effects join the model; base and named effects refitted together.
             progress.expect(1)
             progress(f"refit with {', '.join(selected)}")

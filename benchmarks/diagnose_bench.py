@@ -27,7 +27,7 @@ def simulate(seconds: float):
     import jaxsim.diagnosis.demo as demo
     from jaxsim.measurement import Run
 
-    plan = {
+    plan = {  # name -> (profile, its parameters: rad/s, rad, s, rad; duration s), as jaxsim.diagnosis.demo.RUN_PLAN
         "c_pos": ("constant", {"velocity": 0.02, "ramp": 1.0}, seconds),
         "c_neg": ("constant", {"velocity": -0.02, "ramp": 1.0}, seconds),
         "f_pos": ("constant", {"velocity": 0.1, "ramp": 1.0}, seconds),
@@ -37,11 +37,7 @@ def simulate(seconds: float):
         "sine1": ("sine-velocity", {"velocity": 2.5e-3, "period": 12.0}, seconds),
         "sine2": ("sine-velocity", {"velocity": 1e-2, "period": 60.0}, seconds),
     }
-    saved, demo.RUN_PLAN = demo.RUN_PLAN, plan
-    try:
-        runs, _ = demo.simulate_scenario({"position_friction": demo.HIDDEN["position_friction"]}, seed=2)
-    finally:
-        demo.RUN_PLAN = saved
+    runs, _ = demo.simulate_scenario({"position_friction": demo.HIDDEN["position_friction"]}, seed=2, plan=plan)
     from pathlib import Path
 
     return [Run(Path(f"{name}.csv"), {k: np.asarray(v)[::5] for k, v in cols.items()}, {"axis": "rotary"}, 1)
@@ -62,6 +58,26 @@ def timed(runs, threads: int) -> tuple[float, dict]:
         return time.perf_counter() - t0, result
     finally:
         workflow.FIT_THREADS = saved
+
+
+def segment_seconds(n: int = 300_000, dt: float = 0.01) -> float:
+    """Wall time of `jaxsim.diagnosis.segments.segment` on white noise (floor 1) with a 50 ms pulse, a 0.2 s
+    burst and a 600 s step in it: 8 runs x ~6 minutes at the decimated 100 Hz."""
+    import numpy as np
+
+    from jaxsim.diagnosis.segments import segment
+
+    rng = np.random.default_rng(5)
+    t = np.arange(n) * dt
+
+    def window(a, b):
+        return ((t >= a) & (t < b)).astype(float)
+
+    r = rng.normal(0.0, 1.0, n) + 6 * window(1000.0, 1000.05) + 2 * window(2000.0, 2600.0) \
+        + rng.normal(0.0, 5.0, n) * window(500.0, 500.2)
+    t0 = time.perf_counter()
+    segment(r, dt)
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -85,6 +101,7 @@ def main() -> None:
     print(f"{'candidates at once':>18}  {'diagnose wall [s]':>17}  missing")
     for threads, wall, missing in rows:
         print(f"{threads:>18}  {wall:>17.1f}  {', '.join(missing) or 'nothing'}")
+    print(f"segmentation of one 300 000-sample residual (compare's worst segments): {segment_seconds():.2f} s")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -117,6 +117,13 @@ def all_effects_model(config=None, noise: bool = True):
     return make_model(config or load_config("test_stand"), effects={name: {} for name in sorted(REGISTRY)}, noise=noise)
 
 
+def small_campaign(name: str, space: str) -> str:
+    """A campaign file's text: micado, one sky position (dec -40 deg, ha -1 h), a grid over the [space] lines
+    given, 0.5 s pre-roll + 2 s exposures, 2 lanes, no noise (a campaign small enough for a test)."""
+    return (f'name = "{name}"\nconfig = "micado"\nsampling = "grid"\nexposure = 2.0\npre_roll = 0.5\nlanes = 2\n'
+            f"noise = false\n[space]\ndec = -40.0\nha = -1.0\n{space}\n")
+
+
 def run_campaign_from_text(tmp_path_factory, prefix: str, filename: str, text: str):
     """Write a campaign file into a fresh directory, run it in process into DIR/base: (directory, path, spec, result)."""
     from jaxsim.campaign import load_spec, run_campaign

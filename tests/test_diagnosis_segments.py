@@ -9,7 +9,6 @@ and, closed loop, the times of an external torque pulse hidden in simulated test
 """
 
 import math
-import time
 
 import jax.numpy as jnp
 import numpy as np
@@ -128,22 +127,20 @@ def test_segments_rank_across_runs_and_channels_by_excess():
     assert worst[0]["noise_floor"] == pytest.approx(noise_floor(1e-3 * a, DT))
 
 
-def test_300_000_samples_take_well_under_a_few_seconds():
-    """A channel of 8 runs x 6 minutes at 100 Hz: a pulse, a burst and a step in it, one run of 300 000 samples."""
+def test_every_event_of_a_300_000_sample_residual_is_cut():
+    """A channel of 8 runs x 6 minutes at 100 Hz: a pulse, a burst and a step in it, one run of 300 000 samples
+    (its time: benchmarks/diagnose_bench.py)."""
     n = 300_000
     rng = np.random.default_rng(5)
     t = np.arange(n) * DT
     r = rng.normal(0.0, 1.0, n) + 6 * window(t, 1000.0, 1000.05) + 2 * window(t, 2000.0, 2600.0) \
         + rng.normal(0.0, 5.0, n) * window(t, 500.0, 500.2)
-    start = time.perf_counter()
     seg = segment(r, DT)
-    elapsed = time.perf_counter() - start
     cuts = t[seg.bounds[1:-1]]
     for edge, tol in ((500.0, 0.05), (500.2, 0.05), (1000.0, EDGE_TOL), (1000.05, EDGE_TOL), (2000.0, EDGE_TOL),
                       (2600.0, EDGE_TOL)):
         assert np.min(np.abs(cuts - edge)) <= tol, edge
     assert cuts.size == 6
-    assert elapsed < 5.0, elapsed  # about 1 s on one shared core
 
 
 def test_printed_to_the_ms_with_units_and_excess():

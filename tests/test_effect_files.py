@@ -26,6 +26,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from conftest import small_campaign
 
 DEROT = Path(sys.executable).parent / "derot"
 NAME = "cable_wrap"
@@ -49,19 +50,7 @@ class CableWrap(Effect):
 register(CableWrap())
 '''
 
-CAMPAIGN = f"""
-name = "cable"
-config = "micado"
-sampling = "grid"
-exposure = 2.0
-pre_roll = 0.5
-lanes = 2
-noise = false
-[space]
-dec = -40.0
-ha = -1.0
-"{NAME}.stiffness" = {{ values = [0.0, 4.0e6] }}
-"""
+CAMPAIGN = small_campaign("cable", f'"{NAME}.stiffness" = {{ values = [0.0, 4.0e6] }}')
 
 
 def sha256(path: Path) -> str:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import run_campaign_from_text
+from conftest import run_campaign_from_text, small_campaign
 
 from jaxsim.campaign.layout import RESULTS
 from jaxsim.config import load_config
@@ -88,20 +88,7 @@ def test_fitted_from_runs_to_the_truth(unbalance):
     assert result["before"]["torque"]["rms"] > 3 * result["noise_floor"]["torque"]  # the fit had work to do
 
 
-CAMPAIGN = f"""
-name = "unbalance"
-config = "micado"
-sampling = "grid"
-exposure = 2.0
-pre_roll = 0.5
-lanes = 2
-noise = false
-[space]
-dec = -40.0
-ha = -1.0
-"{NAME}.amplitude" = {{ values = [0.0, 400.0] }}
-"{NAME}.phase" = 1.1
-"""
+CAMPAIGN = small_campaign("unbalance", f'"{NAME}.amplitude" = {{ values = [0.0, 400.0] }}\n"{NAME}.phase" = 1.1')
 
 
 def test_swept_by_its_parameter_path(unbalance, tmp_path_factory):

@@ -91,11 +91,11 @@ def scenarios() -> dict[str, dict]:
     return out
 
 
-def _reference_tables(rate_hz: float):
-    n_max = int(round(max(d for _, _, d in RUN_PLAN.values()) * rate_hz))
+def _reference_tables(rate_hz: float, plan: dict):
+    n_max = int(round(max(d for _, _, d in plan.values()) * rate_hz))
     tables, lengths = [], []
     size = 1 << int(np.ceil(np.log2(n_max + 2)))
-    for profile, pp, duration in RUN_PLAN.values():
+    for profile, pp, duration in plan.values():
         n = int(round(duration * rate_hz))
         t = np.arange(n_max) / rate_hz
         ref = evaluate(PROFILES[profile][0], profile_params(profile, **pp), jnp.asarray(t))
@@ -120,13 +120,13 @@ def _simulate_batch(model, params, profile_p, keys, n_ticks: int):
 
 
 def simulate_scenario(hidden: dict[str, dict], seed: int = 0, config: str = "test_stand",
-                      friction_off: dict | None = None) -> tuple[dict[str, dict], dict]:
-    """Runs {name: columns} and the truth of one scenario."""
+                      friction_off: dict | None = None, plan: dict | None = None) -> tuple[dict[str, dict], dict]:
+    """Runs {name: columns} and the truth of one scenario; `plan`: the runs, as RUN_PLAN (its default)."""
     with outside(hidden):
-        return _simulate_scenario(hidden, seed, config, friction_off)
+        return _simulate_scenario(hidden, seed, config, friction_off, RUN_PLAN if plan is None else plan)
 
 
-def _simulate_scenario(hidden, seed, config, friction_off):
+def _simulate_scenario(hidden, seed, config, friction_off, plan):
     cfg = load_config(config)
     if cfg.effects:
         raise ValueError(f"demo data are made from a configuration without effects; {config} has {list(cfg.effects)}")
@@ -138,11 +138,11 @@ def _simulate_scenario(hidden, seed, config, friction_off):
     params = params.replace(friction={k: v * factors.get(k, 1.0) for k, v in params["friction"].items()})
     if model.dt != 1.0 / RATE_HZ:
         raise ValueError(f"demo data need a {RATE_HZ:g} Hz controller")
-    batch, lengths, n_max = _reference_tables(RATE_HZ)
-    keys = jax.random.split(jax.random.PRNGKey(seed), len(RUN_PLAN))
+    batch, lengths, n_max = _reference_tables(RATE_HZ, plan)
+    keys = jax.random.split(jax.random.PRNGKey(seed), len(plan))
     traces = _simulate_batch(model, params, batch, keys, n_max)
     runs = {}
-    for i, name in enumerate(RUN_PLAN):
+    for i, name in enumerate(plan):
         tr = jax.tree_util.tree_map(lambda x, i=i: np.asarray(x[i]), traces)
         cols = trace_columns(tr)
         # Only what a test stand measures: the simulation's true angles and friction stay out of the runs.
@@ -154,7 +154,7 @@ def _simulate_scenario(hidden, seed, config, friction_off):
         "friction_true": {k: float(v) for k, v in params["friction"].items()},
         "friction_config": {k: e.value for k, e in cfg.sections["friction"].items()},
         "seed": seed,
-        "runs": {n: {"profile": p, "params": pp, "duration_s": d} for n, (p, pp, d) in RUN_PLAN.items()},
+        "runs": {n: {"profile": p, "params": pp, "duration_s": d} for n, (p, pp, d) in plan.items()},
     }
     return runs, truth
 

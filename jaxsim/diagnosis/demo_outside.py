@@ -31,6 +31,9 @@ class CableWrap(Effect):
         return -p["stiffness"] * (ctx.theta_gear - p["relaxed_angle"]) * mech.gear
 
 
+DRAG_SIGN_VELOCITY = 1e-3  # rad/s: the drag's sign smoothed over a tenth of the demo's slowest runs (0.01 rad/s)
+
+
 class ThermalDrift(Effect):
     """A drag torque that follows a temperature settling after the drive starts: A (1 - exp(-t / tau)),
     against the motion (a lubricant warming up or a heater near a seal)."""
@@ -44,7 +47,7 @@ class ThermalDrift(Effect):
 
     def force(self, p, ctx, params, mech):
         level = p["amplitude"] * (1.0 - jnp.exp(-ctx.t / p["time_constant"]))
-        return -level * jnp.tanh(ctx.v / 1e-3) * mech.gear
+        return -level * jnp.tanh(ctx.v / DRAG_SIGN_VELOCITY) * mech.gear
 
 
 OUTSIDE = {e.name: e for e in (CableWrap(), ThermalDrift())}

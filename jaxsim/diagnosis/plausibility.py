@@ -75,6 +75,7 @@ def assess(state, name: str) -> tuple[bool, str | None]:
     return True, None
 
 
-def stderr(report: dict, name: str) -> dict:
-    """{param: standard error} of effect `name` from `fitting.parameter_report` (arrays element by element)."""
-    return {k.split(".", 1)[1]: v["std"] for k, v in report.items() if k.split(".", 1)[0] == name}
+def of_effect(report: dict, name: str, field: str) -> dict:
+    """{param: report[...][field]} of effect `name` from `fitting.parameter_report` ('value' or 'std'; arrays
+    element by element)."""
+    return {k.split(".", 1)[1]: v[field] for k, v in report.items() if k.split(".", 1)[0] == name}

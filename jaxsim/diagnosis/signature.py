@@ -41,11 +41,11 @@ ANGLE_HARMONICS = 8  # per-revolution harmonics of the angle_periodic and direct
 TREND_DEGREE = 3  # Legendre degree of angle_trend
 MAX_LINES = 4  # spectral lines tried in time_lines
 LINE_FACTOR = 20.0  # a line stands this many times above the spectrum's median
+SIGN_WIDTH = 5e-3  # the sign's smoothing, a fraction of the largest |v| (1.5e-3 rad/s on the demo's 0.3 rad/s runs)
 HINT_SHARE_TOLERANCE = 0.03  # the hint names the simplest group explaining this close to the most
 REPEAT_BINS = 256  # angle bins of the repeatability test (fewer where the samples are few)
 PARAMETRIC = ("angle_periodic", "angle_trend", "velocity_odd", "velocity_even", "velocity_sign", "acceleration",
               "offset", "time_trend", "time_lines", "direction", "direction_time")
-GROUPS = PARAMETRIC + ("repeatability",)
 BASE_LIKE = ("velocity_sign", "velocity_odd", "acceleration")  # what the base refit (Fc, Fv, inertia) can still move
 
 
@@ -64,6 +64,11 @@ class RunResidual:
 def _legendre(x: np.ndarray, lo: float, hi: float, degrees) -> list[np.ndarray]:
     u = 2 * (x - lo) / (hi - lo) - 1 if hi > lo else np.zeros_like(x)
     return [np.polynomial.legendre.Legendre.basis(d)(u) for d in degrees]
+
+
+def _direction(v: np.ndarray, vmax: float) -> np.ndarray:
+    """sign(v), smoothed over SIGN_WIDTH x the largest speed (the filtered velocity crosses zero through noise)."""
+    return np.tanh(v / (SIGN_WIDTH * vmax))
 
 
 def _harmonics(theta: np.ndarray, k_max: int) -> list[np.ndarray]:
@@ -133,7 +138,7 @@ def _columns(group: str, runs: list[RunResidual], axis: str, lines_hz: list[floa
     if group == "velocity_even":
         return [np.abs(v) / vmax, (v / vmax) ** 2]
     if group == "velocity_sign":
-        return [np.tanh(v / (5e-3 * vmax))]
+        return [_direction(v, vmax)]
     if group == "acceleration":
         return [a / amax] if amax > 0 else []
     if group == "offset":
@@ -143,10 +148,10 @@ def _columns(group: str, runs: list[RunResidual], axis: str, lines_hz: list[floa
     if group == "time_lines":
         return per_run(lambda r: [f(2 * np.pi * hz * r.t) for hz in lines_hz for f in (np.cos, np.sin)])
     if group == "direction_time":  # a friction-like level drifting within each run
-        return per_run(lambda r: [np.tanh(r.v / (5e-3 * vmax)) * c for c in _legendre(r.t, r.t[0], r.t[-1], (0, 1, 2))]
+        return per_run(lambda r: [_direction(r.v, vmax) * c for c in _legendre(r.t, r.t[0], r.t[-1], (0, 1, 2))]
                        if r.t.size > 3 else [])
     if group == "direction":
-        sign = np.tanh(v / (5e-3 * vmax))
+        sign = _direction(v, vmax)
         base = [np.ones_like(th)] + (_harmonics(th, ANGLE_HARMONICS) if rotary
                                      else _legendre(th, th.min(), th.max(), range(1, TREND_DEGREE + 1)))
         return [sign * c for c in base]
@@ -246,6 +251,18 @@ def best_generic(sig: dict) -> tuple[str | None, float]:
     return g, sig["scores"][g]
 
 
+# The hints of the groups whose sentence needs only the channel and the axis's word for the angle.
+_HINTS = {
+    "velocity_sign": "a constant {what} against the motion: a friction level the model has wrong",
+    "velocity_odd": "a {what} growing with velocity and changing sign with it: damping the model lacks",
+    "velocity_even": "a {what} of one sign in both directions, growing with speed: a load or a scale error, not friction",
+    "acceleration": "a {what} proportional to the acceleration: an inertia the model has wrong",
+    "offset": "a constant {what} offset in every run: a sensor bias or a static load",
+    "direction_time": ("a {what} that changes sign with the direction of motion and drifts with time within each run: "
+                       "a drag that follows a temperature or a warming lubricant"),
+    "time_trend": ("a {what} that drifts with time within each run, not with {angle} or velocity: a temperature or a "
+                   "slowly changing load"),
+}
 _WHAT = {"torque": "torque", "kinematic": "motor-against-bearing angle", "tracking": "tracking error"}
 
 
@@ -287,22 +304,8 @@ def hint(channel: str, sig: dict, axis: str) -> str:
     if top == "direction":
         return (f"a {what} that changes sign with the direction of motion and varies with {angle} ({repeat_text}): "
                 "friction that depends on the position")
-    if top == "velocity_sign":
-        return f"a constant {what} against the motion: a friction level the model has wrong"
-    if top == "velocity_odd":
-        return f"a {what} growing with velocity and changing sign with it: damping the model lacks"
-    if top == "velocity_even":
-        return f"a {what} of one sign in both directions, growing with speed: a load or a scale error, not friction"
-    if top == "acceleration":
-        return f"a {what} proportional to the acceleration: an inertia the model has wrong"
-    if top == "offset":
-        return f"a constant {what} offset in every run: a sensor bias or a static load"
-    if top == "direction_time":
-        return (f"a {what} that changes sign with the direction of motion and drifts with time within each run: a "
-                "drag that follows a temperature or a warming lubricant")
-    if top == "time_trend":
-        return (f"a {what} that drifts with time within each run, not with {angle} or velocity: a temperature or a "
-                "slowly changing load")
+    if top in _HINTS:
+        return _HINTS[top].format(what=what, angle=angle)
     if top == "time_lines":
         lines = ", ".join(f"{f:.3g}" for f in sig["lines_hz"])
         return f"a {what} with spectral lines at {lines} Hz not tied to the {angle}: a vibration or an electrical disturbance"

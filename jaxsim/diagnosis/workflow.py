@@ -48,7 +48,7 @@ from .fitting import (
     parameter_report,
 )
 from .plan import ChannelError, plan_channels, prepared_columns
-from .plausibility import assess, stderr
+from .plausibility import assess, of_effect
 from .signals import prepare
 from .signature import RunResidual, best_generic, hint, signature
 from .tracking import TrackingReplay
@@ -254,16 +254,15 @@ class Analysis:
                 # Against the best generic term on the channel the candidate explains most, on that channel alone,
                 # with the candidate's own parameters counted (the generic terms are fitted without the base: the
                 # base-like ones are themselves what a base refit would move).
-                on_channel = bic_score(_only(current, channel), _only(st, channel), len(effect_layout_size(lay, name)))
+                on_channel = bic_score(_only(current, channel), _only(st, channel), _width(lay, name))
                 round_scores[name] = {"effect": name, "round": round_, "channel": channel,
                                       "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
                                       "score": score, "over_generic": on_channel - max(generic_best[channel][1], 0.0),
                                       "significant": False, "plausible": plausible,
                                       **({"implausible": why} if why else {}),
-                                      "params": {k2.split(".", 1)[1]: v["value"] for k2, v in rep.items()
-                                                 if k2.split(".", 1)[0] == name},
-                                      "stderr": stderr(rep, name)}
+                                      "params": of_effect(rep, name, "value"),
+                                      "stderr": of_effect(rep, name, "std")}
             for name, entry in round_scores.items():
                 if name not in scored or not scored[name]["significant"]:
                     scored[name] = entry
@@ -439,9 +438,9 @@ class Analysis:
         return {label: {**entry, "unit": parameter_unit(label, self.axis)} for label, entry in report.items()}
 
 
-def effect_layout_size(layout, name: str) -> list[int]:
+def _width(layout, name: str) -> int:
     """The fit coordinates of effect `name` in `layout` (one per scalar fitted)."""
-    return [c for e in layout if e.group == name for c in range(e.width)]
+    return sum(e.width for e in layout if e.group == name)
 
 
 def _only(st: FitState, channel: str) -> FitState:

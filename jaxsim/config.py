@@ -4,6 +4,9 @@ A configuration file looks like::
 
     name = "test_stand"
     axis = "rotary"                      # or "linear" (then kg, N, m instead of kg m^2, N m, rad)
+    torque_signal = "sensed"             # what the runs' tau_motor is: "sensed" (the lagging motor torque
+                                         # read at each tick's start, the default) or "instantaneous" (the
+                                         # torque acting at the sample instants: IDIM's convention, EMPS)
     [load]
     inertia = { value = 325.0, unit = "kg m^2", source = "seed Table 24 (j_GC)" }
 
@@ -149,7 +152,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 
 OPTIONAL_SECTIONS = ("transmission", "support", "cold_structure")
-TOP_LEVEL = {"name", "description", "axis", "source", "base", "effect_files"}
+TOP_LEVEL = {"name", "description", "axis", "torque_signal", "source", "base", "effect_files"}
+TORQUE_SIGNALS = ("sensed", "instantaneous")
 TOP_LEVEL_STRINGS = TOP_LEVEL - {"effect_files"}
 
 
@@ -180,6 +184,8 @@ class Config:
     sections: dict[str, dict[str, Entry]]
     path: str
     effects: dict[str, dict[str, EffectEntry]] = dataclasses.field(default_factory=dict)
+    # what the runs' tau_motor column is (TORQUE_SIGNALS; jaxsim.diagnosis.channels.torque_sample_lead)
+    torque_signal: str = "sensed"
     # the user's effect files it loaded (its own and its bases'): (resolved path, sha256)
     effect_files: tuple[tuple[str, str], ...] = ()
 
@@ -412,6 +418,10 @@ def _validated(raw: dict, origin: str) -> Config:
     axis = raw.get("axis", "rotary")
     if axis not in ("rotary", "linear"):
         raise ConfigError(f"{origin}: axis must be 'rotary' or 'linear', got {axis!r}")
+    torque_signal = raw.get("torque_signal", "sensed")
+    if torque_signal not in TORQUE_SIGNALS:
+        raise ConfigError(f"{origin}: torque_signal must be one of {', '.join(map(repr, TORQUE_SIGNALS))} (what the "
+                          f"runs' tau_motor column is), got {torque_signal!r}")
     name = raw.get("name", Path(origin.split(" ")[0]).stem)
     sections: dict[str, dict[str, Entry]] = {}
     for section, table in raw.items():
@@ -462,7 +472,7 @@ def _validated(raw: dict, origin: str) -> Config:
     loaded = _load_effect_files(effect_files)  # before the [effects.*] tables, which may name them
     effects = _parse_effects(raw_effects, origin, axis, sections)
     return Config(name=name, description=raw.get("description", ""), axis=axis,
-                  sections=sections, path=origin, effects=effects, effect_files=loaded)
+                  sections=sections, path=origin, effects=effects, effect_files=loaded, torque_signal=torque_signal)
 
 
 def _parse_effects(raw_effects: Any, origin: str, axis: str, sections: dict) -> dict[str, dict[str, EffectEntry]]:

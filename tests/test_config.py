@@ -171,6 +171,8 @@ BAD = {
     "bad TOML": (_edit(BASE, r'^(inertia = \{ value = 325\.0, unit = "kg m\^2"),', r"\1"), "inertia"),
     "section as a plain value": (config_text(drop=("load",)).replace('axis = "rotary"\n', 'axis = "rotary"\nload = 325.0\n', 1),
                                  "load"),
+    "unknown torque signal": (BASE.replace('axis = "rotary"\n', 'axis = "rotary"\ntorque_signal = "current"\n', 1),
+                              "torque_signal"),
     "cold structure without support": (
         config_text(drop=("support",)) + "[cold_structure]\n"
         + "".join(f'{k} = {{ value = 1.0, unit = "{SCHEMA["cold_structure"][k].rotary_unit}", source = "x" }}\n'
@@ -317,3 +319,19 @@ def test_a_bad_base_is_refused_naming_it(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(ConfigError, match=re.escape(message)):
         load_config(path)
+
+
+def test_the_torque_signal_is_the_sensed_one_unless_said_and_is_inherited(tmp_path):
+    """EMPS's force column is the current reference, taken at the sample instants; a fitted configuration
+    written from it keeps that, and so does a file based on it."""
+    assert load_config("test_stand").torque_signal == "sensed"
+    assert load_config("emps").torque_signal == "instantaneous"
+    (tmp_path / "mine.toml").write_text('base = "emps"\nname = "mine"\n', encoding="utf-8")
+    assert load_config(tmp_path / "mine.toml").torque_signal == "instantaneous"
+    from jaxsim.diagnosis.configio import fitted_config_text
+    from jaxsim.model import make_model
+
+    cfg = load_config("emps")
+    _, params = make_model(cfg)
+    (tmp_path / "fitted.toml").write_text(fitted_config_text(cfg, params, {}, [], "fitted", "refitted"), encoding="utf-8")
+    assert load_config(tmp_path / "fitted.toml").torque_signal == "instantaneous"

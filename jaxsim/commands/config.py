@@ -74,6 +74,7 @@ def _show(args, out) -> int:
             "name": config.name,
             "description": config.description,
             "axis": config.axis,
+            "torque_signal": config.torque_signal,
             "structure": _structure(config),
             "path": config.path,
             "parameters": [
@@ -86,6 +87,7 @@ def _show(args, out) -> int:
         return 0
     out.write(f"{config.name}: {config.description}\n")
     out.write(f"{_structure(config)}\n")
+    out.write(f"tau_motor of its runs: the {config.torque_signal} torque\n")
     out.write(f"from {config.path}\n\n")
     table = [("parameter", "value", "unit", "source")]
     table += [(f"{s}.{k}", format_value(v), u, src) for s, k, v, u, src, _ in rows]

@@ -44,11 +44,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsim.effects import Active, EffectContext, MeshReplay, prepared
-from jaxsim.friction import BristleStep, stribeck_level
+from jaxsim.friction import BristleStep, phi, stribeck_level
 from jaxsim.mechanics import build_mechanics
 
 from .plan import CHANNELS, plan_channels, prepared_columns  # noqa: F401  (CHANNELS re-exported)
-from .signals import EDGE_S, Prepared, decimate, edge_samples, noise_floor
+from .signals import EDGE_S, Prepared, decimate, derivative, edge_samples, lowpass, noise_floor
 
 KINEMATIC_ITERATIONS = 8  # fixed-point iterations for twist-dependent forces
 
@@ -59,6 +59,26 @@ def channel_unit(channel: str, axis: str) -> str:
     return "m" if axis == "linear" else "rad"
 
 
+
+
+def torque_sample_lead(params, period) -> jnp.ndarray:
+    """s: how far the tick-start samples of a sensed motor torque lag the torque the motion follows (the
+    band-limited torque about a sample is tau_k + lead tau').
+
+    The plant's torque relaxes towards each held command with the current loop's time constant Tc
+    (physics.md 3; `jaxsim.plant`), and the sensor reads it at the tick's start (the measurement
+    format's "current x torque constant"; the configuration's `torque_signal = "sensed"`). Over a tick
+    of period T the mean torque, which moves the drive, is tau_k + w (tau_k+1 - tau_k) with
+        w = (1 - phi(x)) / (1 - exp(-x)),   x = T / Tc,   phi(x) = (1 - exp(-x)) / x,
+    so the lead is (w - 1/2) T: 0 for a slow loop, T/2 for an instantaneous one, 0.157 ms at the
+    stands' T = 1 ms, Tc = 0.5 ms. Left out, the difference (0.157 ms x the viscous torque's rise during
+    an acceleration) was fitted as a load inertia 0.4 % low on noise-free demo runs. A configuration
+    whose runs give the torque at the sample instants (`torque_signal = "instantaneous"`, EMPS) gets
+    no lead."""
+    tc = params["motor"]["torque_time_constant"]
+    x = period / jnp.maximum(tc, 1e-12 * period)
+    w = (1.0 - phi(x)) / (-jnp.expm1(-x))
+    return (w - 0.5) * period
 
 
 def _sample_terms(active: Active, params, mech, has_transmission, ctx, t_lin, k_mesh, e1, mesh_laws):
@@ -132,7 +152,10 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
     mech = build_mechanics(st, params)
     dtype = mech.M.dtype
     gc = st.index("GC")
-    theta, v, a, tau = data["theta"], data["v"], data["a"], data["tau"]
+    theta, v, a = data["theta"], data["v"], data["a"]
+    # The torque the motion follows, from the tick-start samples (torque_sample_lead).
+    lead = torque_sample_lead(params, model.dt) * data["sensed_torque"] * data["dtau"]
+    tau = data["tau"] + lead
     params = prepared(model, params)
     active = Active(model, params)
     # Effects with a mesh law of their own replay the twist along the measured angles (motor encoder needed).
@@ -179,7 +202,11 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
         g = stribeck_level(lv, vel)
         return jnp.clip(tb - lv["viscous"] * vel, -g, g) / lv["bristle_stiffness"]
 
-    v_next = jnp.concatenate([v[1:], v[-1:]])
+    # The step after a run's last sample stays in the run: the next run's first velocity there gave the
+    # last sample a wrong friction (1962 for 2540 N m on a fast demo run), which the decimation's
+    # zero-phase filter rang back over the analysed samples (0.2 N m at the motor, load-inertia shaped).
+    start_next = jnp.concatenate([data["start"][1:], jnp.ones((1,), dtype)])
+    v_next = jnp.where(start_next > 0, v, jnp.concatenate([v[1:], v[-1:]]))
 
     def step(z, x):
         lv, v0, v1, h, start, tb = x
@@ -209,6 +236,7 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool):
         tau_pred = (j_e1 * acc_e1 + d_e1 * vel_e1 - f_e1 + (friction + j_e2 * a_gc - f_gc) / n2) / n1
     else:
         tau_pred = (j_eff * a_gc + d_eff * v + friction - rf) / mech.ratio
+    tau_pred = tau_pred - lead  # what the sensor reads at the samples
     if st.has_transmission:
         twist = None
         if mesh_laws:
@@ -234,7 +262,8 @@ class Replay:
     the runs' columns allow). A run without `tau_motor` is replayed with zero torque (its predictions
     are not compared with anything); the motor side is the motor encoder's only when every run has one."""
 
-    def __init__(self, model, preps: list[Prepared], params: dict, runs: dict[str, list[int]] | None = None):
+    def __init__(self, model, preps: list[Prepared], params: dict, runs: dict[str, list[int]] | None = None,
+                 torque_signal: str = "sensed"):
         self.model = model
         self.preps = preps
         if runs is None:
@@ -256,10 +285,13 @@ class Replay:
             "t": cat(lambda p: p.t), "theta": cat(lambda p: p.theta), "v": cat(lambda p: p.v),
             "a": cat(lambda p: p.a),
             "tau": cat(lambda p: p.tau if p.tau is not None else np.zeros(p.n)),
+            "dtau": cat(lambda p: derivative(lowpass(p.tau, p.dt, p.cutoff_hz), p.dt) if p.tau is not None
+                        else np.zeros(p.n)),
             "theta_motor": cat(lambda p: p.theta_motor if self.has_motor else np.zeros(p.n)),
             "vm": cat(lambda p: p.vm if self.has_motor else np.zeros(p.n)),
             "am": cat(lambda p: p.am if self.has_motor else np.zeros(p.n)),
             "h": cat(lambda p: np.full(p.n, p.dt)),
+            "sensed_torque": jnp.asarray(1.0 if torque_signal == "sensed" else 0.0),
             "start": jnp.asarray(np.concatenate([np.r_[1.0, z[1:]] for z in zeros])),
             "start_index": jnp.asarray(self.bounds[:-1]),
             "start_window": jnp.asarray(np.stack([b + np.arange(self._window(preps)) for b in self.bounds[:-1]])),

@@ -47,7 +47,7 @@ def fitted_config_text(config: Config, params: dict, fitted: dict[str, str], eff
     user's effect files they need as `effect_files` (path and sha256; the path relative to `directory`,
     where the text is written, when both lie in the working directory)."""
     lines = [f"# {description}", f"name = {json.dumps(name)}", f"description = {json.dumps(description)}",
-             f"axis = {json.dumps(config.axis)}"]
+             f"axis = {json.dumps(config.axis)}", f"torque_signal = {json.dumps(config.torque_signal)}"]
     files = files_of(effects, config.effect_files)
     if files:
         lines.append("effect_files = [")

@@ -103,6 +103,15 @@ def run(args) -> int:
     print(f"\nfitted parameters (on the {' and '.join(result['fitted_on'])} channel"
           f"{'s' if len(result['fitted_on']) > 1 else ''}):")
     for k, v in result["params"].items():
-        print(f"  {k:<32} {value_with_error(v['value'], v['std'], v['unit'])}")
+        where_fitted = f"  (on the {v['fitted_on']} channel)" if "fitted_on" in v else ""
+        print(f"  {k:<32} {value_with_error(v['value'], v['std'], v['unit'])}{where_fitted}")
+    if "inertia_on_tracking" in result:
+        it = result["inertia_on_tracking"]
+        unit = result["params"]["load.inertia"]["unit"]
+        print(f"  load inertia on the torque channel {value_with_error(it['before'], it['before_std'], unit)}; "
+              f"on the tracking channel {value_with_error(it['value'], it['std'], unit)} "
+              + ("(taken: the torque channel's is biased low by the encoder noise in its acceleration)"
+                 if it["accepted"] else "(not taken: it would cost the torque or kinematic channel, lie outside 5 % "
+                 "of the torque channel's value, or not improve the tracking)"))
     print(f"\nwrote {out}" + (f" and {args.plot}" if args.plot else ""))
     return 0

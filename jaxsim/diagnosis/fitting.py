@@ -204,10 +204,13 @@ class Fitter:
     channel (`tracking`: a `TrackingReplay`), whose Jacobian is by forward differences through the
     closed loop."""
 
-    def __init__(self, replay: Replay, tracking=None):
+    def __init__(self, replay: Replay, tracking=None, tracking_only: bool = False):
+        """`tracking_only`: fit on the tracking channel even where the runs allow the replay's channels
+        (`Analysis`'s closed-loop inertia refinement)."""
         self.replay = replay
-        self.tracking = tracking if not replay.channels() else None
-        self.channels = replay.channels() or (["tracking"] if self.tracking is not None else [])
+        self.tracking = tracking if tracking_only or not replay.channels() else None
+        self.channels = (["tracking"] if self.tracking is not None else []) if tracking_only else (
+            replay.channels() or (["tracking"] if self.tracking is not None else []))
 
     def _runs(self, channel: str) -> list:
         return self.tracking.preps if channel == "tracking" else self.replay.preps_of(channel)
@@ -264,9 +267,11 @@ class Fitter:
         return evaluate
 
     def fit(self, params, layout: tuple[Entry, ...], reference: FitState, max_iter: int = 12,
-            active: np.ndarray | None = None, channels: tuple[str, ...] | None = None, progress=None) -> FitState:
+            active: np.ndarray | None = None, channels: tuple[str, ...] | None = None, progress=None,
+            max_trials: int = 8) -> FitState:
         """Levenberg-Marquardt on the layout's entries, channel weights from `reference`
-        (on `channels` only, default all); `progress` (`steps.Steps`) notes the iterations."""
+        (on `channels` only, default all); `progress` (`steps.Steps`) notes the iterations; `max_trials`:
+        damped steps tried per iteration before the fit stops."""
         channels = tuple(self.channels) if channels is None else channels
         if not set(channels) & set(self.channels):
             raise ValueError(f"no channel to fit among {channels} (the runs allow {self.channels or 'none'})")
@@ -316,7 +321,7 @@ class Fitter:
 
             gv = V.T @ (g / d)
             improved = False
-            for _ in range(8):
+            for _ in range(max_trials):
                 step = -(V[:, kept] @ (gv[kept] / (w[kept] + lam))) / d
                 x_new = x.copy()
                 x_new[act] += step

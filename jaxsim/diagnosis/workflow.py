@@ -38,6 +38,7 @@ from .channels import Replay, channel_stats, channel_unit
 from .fitting import (
     MIN_EXCESS_EXPLAINED,
     SIGNIFICANCE,
+    Entry,
     FitState,
     Fitter,
     base_layout,
@@ -56,12 +57,14 @@ from .views import ChannelSamples, channel_views, worst_segments
 
 MAX_MISSING = 4  # effects named at most (forward selection rounds)
 # A candidate is named only when its score on its channel exceeds the best generic term's (jaxsim.diagnosis.signature)
-# by this much (BIC units; it must also be significant against the null, SIGNIFICANCE). At 0 the evidence favours the
-# library effect over any generic description; at 10 the published direction-dependent friction of EMPS (score 9.2
-# above the generic |v| term it is equivalent to) would be refused.
-GENERIC_MARGIN = 0.0
+# by this much, in BIC units (it must also be significant against the null, SIGNIFICANCE): a BIC difference above 6 is
+# "strong" evidence for one model over the other on Kass and Raftery's scale (J. Am. Stat. Assoc. 90, 1995, 773-795:
+# 2 ln B of 2-6 positive, 6-10 strong, above 10 very strong). At 10 the published direction-dependent friction of EMPS
+# (9 above the generic |v| term it is equivalent to) would be refused.
+GENERIC_MARGIN = 6.0
 UNEXPLAINED_RATIO = 1.2  # rms / noise floor above which a channel's residual is reported unexplained
 FIT_THREADS = min(2, os.cpu_count() or 1)  # candidates fitted at once (diagnose)
+INERTIA_TRACKING_BAND = 0.05  # the closed-loop inertia is taken within 5 % of the torque channel's (inertia_on_tracking)
 SCREEN_EXCESS = 0.05  # share of the excess a candidate must take (or a positive score) to be refitted next round
 
 
@@ -93,10 +96,13 @@ class Analysis:
         t_max = max(float(p.t[-1] - p.t[0]) for p in self.preps)
         model, params = make_model(config, effects=diagnosis_effects(self.candidates, t_max), noise=False)
         self.model, self.nominal = model, _to_numpy(params)
-        self.replay = Replay(model, self.preps, self.nominal, self.plan.runs)
+        self.replay = Replay(model, self.preps, self.nominal, self.plan.runs, config.torque_signal)
         runs_tracking = self.plan.runs.get("tracking", [])
         self.tracking = TrackingReplay(model, self.preps, runs_tracking, self.replay.keep) if runs_tracking else None
         self.fitter = Fitter(self.replay, self.tracking)
+        # The load inertia's closed-loop refinement (`inertia_on_tracking`): where the torque channel fits it.
+        self.tracking_fitter = (Fitter(self.replay, self.tracking, tracking_only=True)
+                                if self.tracking is not None and "torque" in self.fitter.channels else None)
         self.with_tracking = self.tracking is not None
         self.resampled = [p.name for p in self.preps if p.resampled]
 
@@ -416,7 +422,18 @@ class Analysis:
             current = self.fitter.fit(current.params, layout, reference=reference, max_iter=20, progress=progress)
             current.params = self._physical(current.params)
             steps.append(self.step(f"+ {name}", current.params, progress=progress))
+        inertia = None
+        if base_skip is None and self.tracking_fitter is not None:
+            progress.expect(1)
+            inertia = self.inertia_on_tracking(current, progress)
+            if inertia["accepted"]:
+                current.params = inertia["state"].params
+                steps.append(self.step("inertia on tracking", current.params, progress=progress))
         before, after = steps[0], steps[-1]
+        params = self._with_units(parameter_report(current))
+        if inertia is not None and inertia["accepted"]:
+            params["load.inertia"] = {**params["load.inertia"], "value": inertia["value"], "std": inertia["std"],
+                                      "fitted_on": "tracking"}
         result = {
             "config": self.config.name,
             "runs": self.names,
@@ -425,13 +442,55 @@ class Analysis:
             "after": {ch: {"rms": s.rms, "relative_error": s.relative_error} for ch, s in after.stats.items()},
             "noise_floor": {ch: s.noise_floor for ch, s in after.stats.items()},
             "units": {ch: channel_unit(ch, self.axis) for ch in after.stats},
-            "params": self._with_units(parameter_report(current)),
+            "params": params,
             "skipped": self.skipped,
             "fitted_on": list(self.fitter.channels),
+            **({"inertia_on_tracking": {k: v for k, v in inertia.items() if k != "state"}} if inertia else {}),
             **({"base_fit_skipped": base_skip} if base_skip else {}),
             "steps": [{"label": s.label, "channels": {ch: st.as_dict() for ch, st in s.stats.items()}} for s in steps],
         }
         return result, steps, current
+
+    def inertia_on_tracking(self, state: FitState, progress=NO_PROGRESS) -> dict | None:
+        """The load inertia refitted on the tracking channel, the other parameters held (output error
+        through the closed loop: Gautier's DIDIM). None where the runs have no torque or no tracking channel.
+
+        Why: the torque channel differentiates the band encoder's angle twice, so its noise is in the
+        regressor of J a, and least squares shrinks the inertia towards zero (errors in variables: 0.4 %
+        low on the demo's runs, 286 against 325 kg m^2 from the slow runs alone). The closed-loop replay
+        has its noise in the output only, and the tracking error is very sensitive to the inertia (the
+        feed-forward keeps the configuration's): 1 % of it left the tracking channel at 2.5x its floor on
+        the backlash demo. Returns {value, std, before, before_std, accepted, loss, state}: accepted where
+        the tracking channel's cost falls, the value stays within INERTIA_TRACKING_BAND of the torque
+        channel's, and no replay channel loses more than SIGNIFICANCE in BIC units (`loss`, per channel);
+        otherwise the closed loop does not reproduce the runs well enough to referee, and the torque
+        channel's value stands."""
+        if self.tracking_fitter is None:
+            return None
+        tf = self.tracking_fitter
+        entry = Entry("value", ("load", "inertia"))
+        progress("load inertia on the tracking channel (closed loop)")
+        ref = tf.state(state.params)
+        # One parameter, near-quadratic: Gauss-Newton lands within its error in two or three steps; a trial that
+        # does not lower the cost means the minimum is reached within the replay's resolution.
+        st = tf.fit(state.params, (entry,), reference=ref, max_iter=4, max_trials=2, progress=progress)
+        before = float(state.params["load"]["inertia"])
+        before_std = parameter_report(state).get("load.inertia", {}).get("std", float("nan"))
+        value = float(st.params["load"]["inertia"])
+        std = parameter_report(st)["load.inertia"]["std"]
+        # What the torque channel loses with it, in BIC units (its effective samples): the errors-in-variables bias
+        # of the demo's runs costs it a few units; a closed-loop model that does not reproduce the runs costs it more
+        # (EMPS: 95.1 -> 91.0 kg, the force error 3.0 -> 4.4 %, a loss of 40-60).
+        after = self.fitter.state(st.params, state.n_eff)
+        loss = {ch: float(state.n_eff[ch] * np.log(max(after.rss[ch], 1e-300) / max(state.rss[ch], 1e-300)))
+                for ch in self.fitter.channels}
+        accepted = bool(st.rss["tracking"] < ref.rss["tracking"]
+                        and abs(value - before) <= INERTIA_TRACKING_BAND * abs(before)
+                        and max(loss.values()) <= SIGNIFICANCE)
+        return {"value": value, "std": std, "before": before, "before_std": before_std, "accepted": accepted,
+                "loss": loss,
+                "tracking_rms_before": float(np.sqrt(ref.rss["tracking"] / ref.n["tracking"])),
+                "tracking_rms_after": float(np.sqrt(st.rss["tracking"] / st.n["tracking"])), "state": st}
 
     def _with_units(self, report: dict) -> dict:
         """parameter_report entries with their unit on this configuration's axis."""

@@ -11,8 +11,9 @@ again. `missing` is empty when nothing is.
 
 A candidate is named only if its fit is physical (inside the bounds its effect declares) and
 identified (its parameters stand out of their standard errors), and only if it explains its channel
-better than the best generic term (a trend or harmonics in angle, velocity terms, acceleration, time
-trends and spectral lines: 'vs generic' is its score less the generic term's). A channel left above
+significantly better than the best generic term (a trend or harmonics in angle, velocity terms,
+acceleration, time trends and spectral lines: 'vs generic' is its score less the generic term's, and
+it must exceed 6, strong evidence in BIC units). A channel left above
 1.2x its noise floor is reported as unexplained, with the shares of its excess each generic term
 explains and a one-sentence hint: what an effect outside the library would have to look like
 (--effect-file FILE.py adds one you write; docs/diagnosis.md).

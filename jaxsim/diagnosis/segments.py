@@ -25,7 +25,7 @@ segmentation, and the segmentation redone with it.
 Search, O(n log n) in numpy on cumulative sums (no loop over samples):
 1. candidates: at each of two bandwidths per octave h = 2 .. n/4, the likelihood ratio of a change
    between the h samples before and the h after each sample (a moving-sum scan); its local maxima
-   (within +-h) above a low threshold are candidate change points. A 50 ms pulse is seen at
+   (within +-h/2) above a low threshold are candidate change points. A 50 ms pulse is seen at
    h ~ 2-8 samples, a level change over minutes at h of thousands;
 2. optimal partitioning (exact dynamic programming with PELT pruning) over the candidates:
    the penalised cost above, with whole-segment costs (a short pulse in a long quiet stretch
@@ -132,7 +132,10 @@ def _scan(cost: _Cost, n: int, max_bandwidth: int) -> tuple[np.ndarray, np.ndarr
         t = np.arange(h, n - h + 1)
         half = windows.pop(h)
         lr = windows[2 * h] - half[: n - 2 * h + 1] - half[h:]
-        peak = scipy.ndimage.maximum_filter1d(lr, size=2 * h + 1, mode="constant", cval=-np.inf)
+        # Local maxima within +-h/2: a pulse of L samples has two edges L apart, and at h >= L a +-h window let
+        # only the larger one through (a 50 ms pulse at a reversal kept its start and lost its end, where the
+        # finer scans' ratios are small: each of their windows fits its own mean and variance).
+        peak = scipy.ndimage.maximum_filter1d(lr, size=h + 1, mode="constant", cval=-np.inf)
         sel = (lr >= peak) & (lr > CANDIDATE_THRESHOLD)
         pos.append(t[sel])
         val.append(lr[sel])

@@ -43,10 +43,13 @@ def test_an_effect_outside_the_library_is_unexplained_not_blamed(cable_wrap_runs
 
 
 def test_the_users_effect_file_fits_it_home(cable_wrap_runs):
+    """Every channel, the tracking one included, to its floor: the load inertia is refitted last on the
+    tracking channel (the torque channel's is biased low by the band encoder's noise in its twice-differentiated
+    angle), within 0.1 % of the truth; with the torque channel's inertia the tracking channel stayed at 1.24x."""
     runs, truth = cable_wrap_runs
     assert load_effect_file(TUTORIAL_EFFECT) == ["cable_wrap"]
     try:
-        analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False)
+        analysis = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=True)
         result, steps, _ = analysis.fit(["cable_wrap"])
     finally:
         unload_effect_file(TUTORIAL_EFFECT)
@@ -55,8 +58,30 @@ def test_the_users_effect_file_fits_it_home(cable_wrap_runs):
     assert result["params"]["cable_wrap.stiffness"]["value"] == pytest.approx(true["stiffness"], rel=0.03)
     assert result["params"]["cable_wrap.relaxed_angle"]["value"] == pytest.approx(true["relaxed_angle"], abs=0.02)
     for channel, stats in steps[-1].stats.items():
-        assert stats.rms <= 1.5 * stats.noise_floor, (channel, stats)
+        assert stats.rms <= 1.3 * stats.noise_floor, (channel, stats)
     assert steps[1].stats["torque"].rms > 3 * steps[1].stats["torque"].noise_floor  # the refit alone did not
+    inertia = result["inertia_on_tracking"]
+    assert inertia["accepted"] and steps[-1].label == "inertia on tracking"
+    assert inertia["value"] == pytest.approx(325.0, rel=1e-3)  # test_stand.toml's load inertia, the demo's truth
+    assert result["params"]["load.inertia"]["fitted_on"] == "tracking"
+
+
+def test_a_drag_that_follows_temperature_is_unexplained_not_blamed():
+    """The thermal drag (demo_outside: A (1 - exp(-t / 8 s)) sign(v) on the gear, not through the support).
+    harmonic_drive_friction (friction that does not load the support either) takes the kinematic channel to its
+    floor but only by making the torque channel worse: it is not named, and both channels are described."""
+    runs, truth = simulate_scenario(scenarios()["thermal_drift"], seed=1)
+    assert truth["outside_library"] == ["demo_thermal_drift"]
+    runs = as_runs(runs)
+    result = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()
+    assert result["missing"] == []
+    hd = next(c for c in result["candidates"] if c["effect"] == "harmonic_drive_friction")
+    assert hd["over_generic"] > 6 and "torque" in hd["worsens"]  # it would have been named on its channel alone
+    w = hd["worsens"]["torque"]
+    assert w["rms_over_floor_after"] > w["rms_over_floor_before"]
+    torque = next(u for u in result["unexplained"] if u["channel"] == "torque")
+    assert torque["signature"]["shares"]["direction_time"] > 0.9
+    assert "drifts with time" in torque["hint"] and "direction of motion" in torque["hint"]
 
 
 # Position-dependent friction in forms the demo data do not use: harmonics of other orders and phases, on the

@@ -67,18 +67,3 @@ def test_runs_without_torque_keep_the_parameters_contact(monkeypatch):
     a, truth = _analysis(True, monkeypatch, drop=("tau_motor",))
     assert a.tracking.initial_contacts(_true_params(a, truth, 0.0)) == [None, None]
 
-
-def test_the_fit_brings_the_tracking_channel_home():
-    """After `fit` on the demo's six runs, the tracking channel at its floor: the load inertia is refitted on it
-    (the torque channel's is biased low by the band encoder's noise in its twice-differentiated angle), within
-    0.1 % of the truth. (Two runs leave the backlash width 23 % off: fast_pos alone crosses the gap.)"""
-    runtime.apply(None)
-    runs, _ = simulate_scenario(scenarios()["backlash"], seed=1)
-    a = Analysis(load_config("test_stand"), as_runs(runs), tracking=True)
-    result, steps, _ = a.fit(["backlash"])
-    inertia = result["inertia_on_tracking"]
-    assert inertia["accepted"] and steps[-1].label == "inertia on tracking"
-    assert inertia["value"] == pytest.approx(325.0, rel=1e-3)  # test_stand.toml's load inertia, the demo's truth
-    assert result["params"]["load.inertia"]["fitted_on"] == "tracking"
-    for channel, s in steps[-1].stats.items():
-        assert s.rms <= 1.3 * s.noise_floor, (channel, s)

@@ -13,7 +13,8 @@ A candidate is named only if its fit is physical (inside the bounds its effect d
 identified (its parameters stand out of their standard errors), and only if it explains its channel
 significantly better than the best generic term (a trend or harmonics in angle, velocity terms,
 acceleration, time trends and spectral lines: 'vs generic' is its score less the generic term's, and
-it must exceed 6, strong evidence in BIC units). A channel left above
+it must exceed 6, strong evidence in BIC units), and only if its fit leaves no other channel worse
+((rms/floor)^2 up by more than 0.1: it would be fitting a distortion of the base). A channel left above
 1.2x its noise floor is reported as unexplained, with the shares of its excess each generic term
 explains and a one-sentence hint: what an effect outside the library would have to look like
 (--effect-file FILE.py adds one you write; docs/diagnosis.md).
@@ -80,6 +81,10 @@ def run(args) -> int:
     print(f"{'effect':<{width}} {'channel':<10} {'explained':>9} {'score':>10} {'vs generic':>10}  significant")
     for c in result["candidates"]:
         why = f" (implausible: {c['implausible']})" if not c["plausible"] else ""
+        if "worsens" in c:
+            why += " (it makes the " + ", ".join(
+                f"{ch} channel worse: {w['rms_over_floor_before']:.2f}x -> {w['rms_over_floor_after']:.2f}x its floor"
+                for ch, w in c["worsens"].items()) + ")"
         print(f"{c['effect']:<{width}} {c['channel']:<10} {100 * c['explained_fraction']:>8.1f}% {c['score']:>10.1f} "
               f"{c['over_generic']:>10.1f}  {'yes' if c['significant'] else 'no'}{why}")
     print("\nmissing: " + (", ".join(result["missing"]) if result["missing"] else "nothing"))

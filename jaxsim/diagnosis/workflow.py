@@ -64,6 +64,7 @@ MAX_MISSING = 4  # effects named at most (forward selection rounds)
 GENERIC_MARGIN = 6.0
 UNEXPLAINED_RATIO = 1.2  # rms / noise floor above which a channel's residual is reported unexplained
 FIT_THREADS = min(2, os.cpu_count() or 1)  # candidates fitted at once (diagnose)
+WORSENS_LIMIT = 0.1  # a candidate raising another channel's (rms / floor)^2 by more is not named (1.00x -> 1.05x)
 INERTIA_TRACKING_BAND = 0.05  # the closed-loop inertia is taken within 5 % of the torque channel's (inertia_on_tracking)
 SCREEN_EXCESS = 0.05  # share of the excess a candidate must take (or a positive score) to be refitted next round
 
@@ -261,19 +262,30 @@ class Analysis:
                 # with the candidate's own parameters counted (the generic terms are fitted without the base: the
                 # base-like ones are themselves what a base refit would move).
                 on_channel = bic_score(_only(current, channel), _only(st, channel), _width(lay, name))
+                # A true effect fitted with the base improves every channel; one that buys its channel by making
+                # another worse (the rise of that channel's (rms / floor)^2 above WORSENS_LIMIT) is describing a
+                # distortion of the base, not the plant (the thermal drag: harmonic_drive_friction took the
+                # kinematic channel to its floor and the torque channel from 2.84x to 3.11x).
+                worse = {ch: (st.rss[ch] - current.rss[ch]) / max(floors[ch], 1e-300) for ch in current.rss
+                         if ch != channel and ch in floors}
+                worsened = {ch: v for ch, v in worse.items() if v > WORSENS_LIMIT}
                 round_scores[name] = {"effect": name, "round": round_, "channel": channel,
                                       "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
                                       "score": score, "over_generic": on_channel - max(generic_best[channel][1], 0.0),
                                       "significant": False, "plausible": plausible,
                                       **({"implausible": why} if why else {}),
+                                      **({"worsens": {ch: {"rms_over_floor_before": float(np.sqrt(
+                                          current.rss[ch] / max(floors[ch], 1e-300))), "rms_over_floor_after":
+                                          float(np.sqrt(st.rss[ch] / max(floors[ch], 1e-300)))}
+                                          for ch in worsened}} if worsened else {}),
                                       "params": of_effect(rep, name, "value"),
                                       "stderr": of_effect(rep, name, "std")}
             for name, entry in round_scores.items():
                 if name not in scored or not scored[name]["significant"]:
                     scored[name] = entry
             # Named only if physical and identified, explaining enough of the excess, and beating the generic terms.
-            eligible = [e for e in round_scores.values() if e["plausible"]
+            eligible = [e for e in round_scores.values() if e["plausible"] and "worsens" not in e
                         and e["excess_explained"] >= MIN_EXCESS_EXPLAINED and e["over_generic"] > GENERIC_MARGIN]
             best = max(eligible, key=lambda e: e["score"], default=None)
             if best is None or best["score"] <= SIGNIFICANCE:

@@ -11,7 +11,9 @@ from jaxsim.config import load_config
 from jaxsim.diagnosis import Analysis
 from jaxsim.diagnosis.demo import HIDDEN, as_runs, scenarios, simulate_scenario
 from jaxsim.diagnosis.demo_outside import OUTSIDE_HIDDEN
-from jaxsim.effects import REGISTRY
+import jax.numpy as jnp
+
+from jaxsim.effects import REGISTRY, Effect, Param, register, unregister
 from jaxsim.effects.user_files import load_effect_file, unload_effect_file
 
 CONFIG = load_config("test_stand")
@@ -107,3 +109,35 @@ def test_a_true_effect_of_another_form_fits_home_beside_another_effect():
     np.testing.assert_allclose(fitted["params"]["coulomb_cos"], OTHER_FORM["coulomb_cos"], atol=0.01)
     np.testing.assert_allclose(fitted["params"]["coulomb_sin"], OTHER_FORM["coulomb_sin"], atol=0.01)
     assert fitted["plausible"]
+
+
+class Unbalance(Effect):
+    """An off-centre load: m g r sin(theta - phi) on the instrument (the issue's example; not a library effect)."""
+
+    name = "test_unbalance"
+    summary = "gravity torque of an off-centre load"
+    parameters = {"torque": Param(0.0, "N m", "m g r at the bearing"), "phase": Param(0.0, "rad", "phi")}
+
+    def force(self, p, ctx, params, mech):
+        return -p["torque"] * jnp.sin(ctx.theta_gear - p["phase"]) * mech.gear
+
+
+def test_an_unbalance_is_unexplained_not_blamed():
+    """The replay puts the whole torque through the bearing, so an unbalance (on the gear, against the ground)
+    also leaves the kinematic channel a support twist the model's friction does not make. random_friction
+    explained 70 % of that small excess, 2 % of the whole, and was named; a named effect must now take a tenth of
+    the excess over all channels."""
+    register(Unbalance())
+    try:
+        runs, _ = simulate_scenario({"test_unbalance": {"torque": 30.0, "phase": 0.7}}, seed=3)
+    finally:
+        unregister("test_unbalance")
+    runs = as_runs(runs)
+    result = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()
+    assert result["missing"] == []
+    rf = next(c for c in result["candidates"] if c["effect"] == "random_friction")
+    assert rf["excess_explained"] > 0.3 and rf["total_excess_explained"] < 0.1  # its own channel's, not the whole
+    torque = next(u for u in result["unexplained"] if u["channel"] == "torque")
+    assert torque["rms_over_floor"] > 3
+    assert torque["signature"]["shares"]["angle_periodic"] > 0.9
+    assert "periodic in the bearing angle" in torque["hint"] and "the same in both directions" in torque["hint"]

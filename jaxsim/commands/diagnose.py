@@ -14,7 +14,8 @@ identified (its parameters stand out of their standard errors), and only if it e
 significantly better than the best generic term (a trend or harmonics in angle, velocity terms,
 acceleration, time trends and spectral lines: 'vs generic' is its score less the generic term's, and
 it must exceed 6, strong evidence in BIC units), and only if its fit leaves no other channel worse
-((rms/floor)^2 up by more than 0.1: it would be fitting a distortion of the base). A channel left above
+((rms/floor)^2 up by more than 0.1: it would be fitting a distortion of the base) and it takes a tenth
+of the excess over all channels together. A channel left above
 1.2x its noise floor is reported as unexplained, with the shares of its excess each generic term
 explains and a one-sentence hint: what an effect outside the library would have to look like
 (--effect-file FILE.py adds one you write; docs/diagnosis.md).

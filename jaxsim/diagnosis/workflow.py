@@ -64,6 +64,7 @@ MAX_MISSING = 4  # effects named at most (forward selection rounds)
 GENERIC_MARGIN = 6.0
 UNEXPLAINED_RATIO = 1.2  # rms / noise floor above which a channel's residual is reported unexplained
 FIT_THREADS = min(2, os.cpu_count() or 1)  # candidates fitted at once (diagnose)
+TOTAL_EXCESS_EXPLAINED = 0.1  # share of the excess over all channels (in units of each one's floor) a named effect takes
 WORSENS_LIMIT = 0.1  # a candidate raising another channel's (rms / floor)^2 by more is not named (1.00x -> 1.05x)
 INERTIA_TRACKING_BAND = 0.05  # the closed-loop inertia is taken within 5 % of the torque channel's (inertia_on_tracking)
 SCREEN_EXCESS = 0.05  # share of the excess a candidate must take (or a positive score) to be refitted next round
@@ -269,9 +270,16 @@ class Analysis:
                 worse = {ch: (st.rss[ch] - current.rss[ch]) / max(floors[ch], 1e-300) for ch in current.rss
                          if ch != channel and ch in floors}
                 worsened = {ch: v for ch, v in worse.items() if v > WORSENS_LIMIT}
+                # The share of what is left over all channels (each channel's excess over its floor energy), not only
+                # of its own channel: an unbalance torque left the torque channel at 6x its floor, and random_friction
+                # was named for 70 % of the kinematic channel's small excess (2 % of the whole).
+                total_excess = sum(max(current.rss[ch] - floors[ch], 0.0) / max(floors[ch], 1e-300) for ch in floors)
+                total_gain = sum(max(current.rss[ch] - st.rss[ch], 0.0) / max(floors[ch], 1e-300) for ch in floors)
+                of_total = total_gain / total_excess if total_excess > 0 else 0.0
                 round_scores[name] = {"effect": name, "round": round_, "channel": channel,
                                       "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
+                                      "total_excess_explained": float(of_total),
                                       "score": score, "over_generic": on_channel - max(generic_best[channel][1], 0.0),
                                       "significant": False, "plausible": plausible,
                                       **({"implausible": why} if why else {}),
@@ -286,7 +294,8 @@ class Analysis:
                     scored[name] = entry
             # Named only if physical and identified, explaining enough of the excess, and beating the generic terms.
             eligible = [e for e in round_scores.values() if e["plausible"] and "worsens" not in e
-                        and e["excess_explained"] >= MIN_EXCESS_EXPLAINED and e["over_generic"] > GENERIC_MARGIN]
+                        and e["excess_explained"] >= MIN_EXCESS_EXPLAINED
+                        and e["total_excess_explained"] >= TOTAL_EXCESS_EXPLAINED and e["over_generic"] > GENERIC_MARGIN]
             best = max(eligible, key=lambda e: e["score"], default=None)
             if best is None or best["score"] <= SIGNIFICANCE:
                 break

@@ -4,6 +4,7 @@ use is fitted home. Oracles: the generator's truth (jaxsim.diagnosis.demo, demo_
 
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -11,8 +12,6 @@ from jaxsim.config import load_config
 from jaxsim.diagnosis import Analysis
 from jaxsim.diagnosis.demo import HIDDEN, as_runs, scenarios, simulate_scenario
 from jaxsim.diagnosis.demo_outside import OUTSIDE_HIDDEN
-import jax.numpy as jnp
-
 from jaxsim.effects import REGISTRY, Effect, Param, register, unregister
 from jaxsim.effects.user_files import load_effect_file, unload_effect_file
 

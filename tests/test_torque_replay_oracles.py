@@ -53,7 +53,7 @@ def noise_free_runs():
 
 
 def test_noise_free_runs_give_the_true_inertia(noise_free_runs):
-    """Before the two fixes the base refit gave 323.1 kg m^2 here (0.6 % low)."""
+    """Before the two fixes (the run-end step, the sample lead) the base refit gave 323.1 kg m^2 here (0.6 % low)."""
     _, sb = noise_free_runs._base_fit()
     assert float(sb.params["load"]["inertia"]) == pytest.approx(325.0, rel=1e-3)  # test_stand.toml
 

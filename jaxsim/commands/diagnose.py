@@ -82,6 +82,12 @@ def run(args) -> int:
     print(f"{'effect':<{width}} {'channel':<10} {'explained':>9} {'score':>10} {'vs generic':>10}  significant")
     for c in result["candidates"]:
         why = f" (implausible: {c['implausible']})" if not c["plausible"] else ""
+        if c["plausible"] and not c["significant"] and c["score"] > 10:
+            if c["excess_explained"] < 0.3:
+                why += f" (takes {100 * c['excess_explained']:.0f} % of its channel's excess, below 30 %)"
+            elif c["total_excess_explained"] < 0.1:
+                why += (f" (takes {100 * c['total_excess_explained']:.0f} % of the excess over all channels, "
+                        "below 10 %)")
         if "worsens" in c:
             why += " (it makes the " + ", ".join(
                 f"{ch} channel worse: {w['rms_over_floor_before']:.2f}x -> {w['rms_over_floor_after']:.2f}x its floor"

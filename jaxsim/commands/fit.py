@@ -16,9 +16,16 @@ minutes); without --add there is then nothing to fit (exit status 2). Channels a
 columns do not allow are reported as skipped. Runs that allow no channel (t and theta
 only): exit status 2, one line saying what to add, nothing written.
 
+Where the runs have both a torque and a tracking channel, the load inertia is refitted last on
+the tracking channel with the other parameters held (the torque channel's is biased by the band
+encoder's noise in its acceleration); it is taken only where the tracking cost falls, the value
+stays within 5 % and no channel loses more than 10 in BIC units, and both values are printed.
+--no-tracking turns this step off.
+
 JSON: before (the configuration as given) and after (fitted), each channel's rms and
-relative error; noise_floor; units; params {NAME: {value, std, unit}}; skipped
-{channel: reason}; fitted_on; steps of the loop.
+relative error; noise_floor; units; params {NAME: {value, std, unit[, fitted_on]}}; skipped
+{channel: reason}; fitted_on; inertia_on_tracking {value, std, before, before_std, accepted,
+refused, loss, tracking_rms_before, tracking_rms_after}; steps of the loop.
 
 Progress on stderr (--quiet: none); stdout holds the tables or the JSON only.
 
@@ -84,7 +91,8 @@ def run(args) -> int:
         where = ", ".join(Path(n).name for n in names)
         for label, v in result["params"].items():
             std = v["std"] if not isinstance(v["std"], list) else max(v["std"])
-            sources[label] = f"derot fit on {where} (std {std:.3g} {v['unit']})".replace(" )", ")")
+            held = ", on the tracking channel, the other parameters held" if "fitted_on" in v else ""
+            sources[label] = f"derot fit on {where} (std {std:.3g} {v['unit']}{held})".replace(" )", ")")
         text = fitted_config_text(config, state.params, sources, list(config.effects) + add,
                                   args.name or out.stem, f"{config.name} fitted by derot fit to {where}"
                                   + (f" with {', '.join(add)}" if add else ""), directory=out.parent)
@@ -110,8 +118,8 @@ def run(args) -> int:
         unit = result["params"]["load.inertia"]["unit"]
         print(f"  load inertia on the torque channel {value_with_error(it['before'], it['before_std'], unit)}; "
               f"on the tracking channel {value_with_error(it['value'], it['std'], unit)} "
-              + ("(taken: the torque channel's is biased low by the encoder noise in its acceleration)"
-                 if it["accepted"] else "(not taken: it would cost the torque or kinematic channel, lie outside 5 % "
-                 "of the torque channel's value, or not improve the tracking)"))
+              + (("(taken, with the other parameters held: the torque channel's is biased "
+                  + ("low" if it["value"] > it["before"] else "high") + " by the encoder noise in its acceleration)")
+                 if it["accepted"] else "(not taken: " + "; ".join(it["refused"]) + ")"))
     print(f"\nwrote {out}" + (f" and {args.plot}" if args.plot else ""))
     return 0

@@ -72,7 +72,8 @@ def torque_sample_lead(params, period) -> jnp.ndarray:
         w = (1 - phi(x)) / (1 - exp(-x)),   x = T / Tc,   phi(x) = (1 - exp(-x)) / x,
     so the lead is (w - 1/2) T: 0 for a slow loop, T/2 for an instantaneous one, 0.157 ms at the
     stands' T = 1 ms, Tc = 0.5 ms. Left out, the difference (0.157 ms x the viscous torque's rise during
-    an acceleration) was fitted as a load inertia 0.4 % low on noise-free demo runs. A configuration
+    an acceleration) was fitted as part of the load inertia (with the run-end fault in `predict_channels`,
+    0.6 % low on noise-free demo runs: 323.1 against 325 kg m^2; 324.78 with both fixed). A configuration
     whose runs give the torque at the sample instants (`torque_signal = "instantaneous"`, EMPS) gets
     no lead."""
     tc = params["motor"]["torque_time_constant"]
@@ -146,8 +147,11 @@ def _support_replay(params, friction, h, start, dtype):
 def predict_channels(model, params: dict, data: dict, has_motor: bool):
     """Full-rate predictions (torque at the motor, kinematic theta_motor/N - theta) for concatenated runs.
 
-    `data`: t, theta (raw), v, a, tau, theta_motor (raw), vm, am (motor shaft), h (step to the next
-    sample, s), start (1.0 at the first sample of a run)."""
+    `data` (`Replay.data`): t, theta (raw), v, a, tau, dtau (the low-passed torque's derivative),
+    sensed_torque (1.0: the configuration's torque_signal is "sensed", `torque_sample_lead`),
+    theta_motor (raw), vm, am (motor shaft), h (step to the next sample, s), start (1.0 at the first
+    sample of a run), start_index and start_window (each run's first sample and first EDGE_S),
+    contact_index and contact_sign (the mesh's first contact)."""
     st = model.structure
     mech = build_mechanics(st, params)
     dtype = mech.M.dtype

@@ -135,7 +135,7 @@ def _scan(cost: _Cost, n: int, max_bandwidth: int) -> tuple[np.ndarray, np.ndarr
         # Local maxima within +-h/2: a pulse of L samples has two edges L apart, and at h >= L a +-h window let
         # only the larger one through (a 50 ms pulse at a reversal kept its start and lost its end, where the
         # finer scans' ratios are small: each of their windows fits its own mean and variance).
-        peak = scipy.ndimage.maximum_filter1d(lr, size=h + 1, mode="constant", cval=-np.inf)
+        peak = scipy.ndimage.maximum_filter1d(lr, size=2 * (h // 2) + 1, mode="constant", cval=-np.inf)
         sel = (lr >= peak) & (lr > CANDIDATE_THRESHOLD)
         pos.append(t[sel])
         val.append(lr[sel])

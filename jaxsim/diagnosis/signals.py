@@ -4,7 +4,7 @@ Inverse dynamic identification (Gautier; Janot, Gautier and Brunot 2019 for EMPS
 - the positions are low-passed by a 4th-order Butterworth filter run forwards and
   backwards (zero phase), 100 Hz by default;
 - velocities and accelerations are 4th-order central differences of the filtered positions
-  (`derivative`: their gain is 1 to 1e-4 in the analysis band);
+  (`derivative`: the acceleration's gain is 1 to 3e-4 in the analysis band);
 - the measured and predicted signals are decimated together ("parallel
   decimation"): the same zero-phase anti-alias filter (scipy.signal.decimate,
   Chebyshev I of order 8 at 0.8 x the new Nyquist) and one sample in q kept, so
@@ -63,8 +63,7 @@ def lowpass(x: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
     The run is extended at each end by its odd reflection over EDGE_S (at least 15 samples, filtfilt's
     default), so the filter's start-up has decayed where the data begin: with the default 15 samples at
     1 kHz the last 25 ms of a run at constant speed gave accelerations of +-4 rad/s^2, which the
-    decimation filter spread into the analysed samples (a load-inertia-shaped torque residual of 2e-2
-    N m there, and the inertia fitted 0.6 % low on noise-free runs)."""
+    decimation filter spread into the analysed samples (a load-inertia-shaped torque residual there)."""
     nyq = 0.5 / dt
     wn = min(cutoff_hz / nyq, 0.8)
     b, a = scipy.signal.butter(4, wn)
@@ -73,14 +72,14 @@ def lowpass(x: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
 
 
 def derivative(x: np.ndarray, dt: float) -> np.ndarray:
-    """d/dt by the 4th-order central difference (-x[n+2] + 8 x[n+1] - 8 x[n-1] + x[n-2]) / 12 dt,
-    np.gradient's 2nd-order one-sided differences at the two samples of each end.
+    """d/dt by the 4th-order central difference (-x[n+2] + 8 x[n+1] - 8 x[n-1] + x[n-2]) / 12 dt;
+    np.gradient's (edge_order 2) at the two samples of each end: one-sided at the ends, central beside them.
 
     The torque balance compares the model's J a with the measured torque, which is not differentiated:
     a differentiator's gain below 1 in the band biases the fitted inertia low by as much. The 2nd-order
     central difference has the gain sin(w h)/(w h): applied twice, -0.8 % at 5 Hz sampled at 200 Hz and
     -2 % at 40 Hz sampled at 1 kHz. The 4th-order gain, (8 sin(w h) - sin(2 w h)) / (6 w h), is
-    1 - (w h)^4 / 30: 2e-5 and 1.3e-4 there. (On the demo's noise-free 1 kHz runs, whose accelerations lie
+    1 - (w h)^4 / 30: applied twice, -4e-5 and -2.6e-4 there. (On the demo's noise-free 1 kHz runs, whose accelerations lie
     below a few Hz, both give the inertia within 0.05 %: 324.84 and 324.78 against 325 kg m^2.)"""
     x = np.asarray(x, dtype=float)
     if x.size < 5:

@@ -266,7 +266,7 @@ class Analysis:
                 # A true effect fitted with the base improves every channel; one that buys its channel by making
                 # another worse (the rise of that channel's (rms / floor)^2 above WORSENS_LIMIT) is describing a
                 # distortion of the base, not the plant (the thermal drag: harmonic_drive_friction took the
-                # kinematic channel to its floor and the torque channel from 2.84x to 3.11x).
+                # kinematic channel to its floor and the torque channel from 2.84x to 3.10x).
                 worse = {ch: (st.rss[ch] - current.rss[ch]) / max(floors[ch], 1e-300) for ch in current.rss
                          if ch != channel and ch in floors}
                 worsened = {ch: v for ch, v in worse.items() if v > WORSENS_LIMIT}
@@ -478,10 +478,12 @@ class Analysis:
 
         Why: the torque channel differentiates the band encoder's angle twice, so its noise is in the
         regressor of J a, and least squares shrinks the inertia towards zero (errors in variables: 0.4 %
-        low on the demo's runs, 286 against 325 kg m^2 from the slow runs alone). The closed-loop replay
+        low on the backlash demo's runs). The closed-loop replay
         has its noise in the output only, and the tracking error is very sensitive to the inertia (the
         feed-forward keeps the configuration's): 1 % of it left the tracking channel at 2.5x its floor on
-        the backlash demo. Returns {value, std, before, before_std, accepted, loss, state}: accepted where
+        the backlash demo. Returns {value, std (with the other parameters held), before, before_std,
+        accepted, refused (the reasons, empty where accepted), loss, tracking_rms_before,
+        tracking_rms_after (rad; m on a linear axis), state}: accepted where
         the tracking channel's cost falls, the value stays within INERTIA_TRACKING_BAND of the torque
         channel's, and no replay channel loses more than SIGNIFICANCE in BIC units (`loss`, per channel);
         otherwise the closed loop does not reproduce the runs well enough to referee, and the torque
@@ -500,16 +502,19 @@ class Analysis:
         value = float(st.params["load"]["inertia"])
         std = parameter_report(st)["load.inertia"]["std"]
         # What the torque channel loses with it, in BIC units (its effective samples): the errors-in-variables bias
-        # of the demo's runs costs it a few units; a closed-loop model that does not reproduce the runs costs it more
+        # of the demo's runs costs it 1-3 units; a closed-loop model that does not reproduce the runs costs it more
         # (EMPS: 95.1 -> 91.0 kg, the force error 3.0 -> 4.4 %, a loss of 40-60).
         after = self.fitter.state(st.params, state.n_eff)
         loss = {ch: float(state.n_eff[ch] * np.log(max(after.rss[ch], 1e-300) / max(state.rss[ch], 1e-300)))
                 for ch in self.fitter.channels}
-        accepted = bool(st.rss["tracking"] < ref.rss["tracking"]
-                        and abs(value - before) <= INERTIA_TRACKING_BAND * abs(before)
-                        and max(loss.values()) <= SIGNIFICANCE)
-        return {"value": value, "std": std, "before": before, "before_std": before_std, "accepted": accepted,
-                "loss": loss,
+        refused = ([] if st.rss["tracking"] < ref.rss["tracking"] else ["it does not lower the tracking channel's cost"]) + (
+            [] if abs(value - before) <= INERTIA_TRACKING_BAND * abs(before) else
+            [f"it lies {100 * abs(value / before - 1):.1f} % from the torque channel's, beyond "
+             f"{100 * INERTIA_TRACKING_BAND:g} %"]) + [
+            f"it would cost the {ch} channel {v:.1f} in BIC units (more than {SIGNIFICANCE:g})"
+            for ch, v in loss.items() if v > SIGNIFICANCE]
+        return {"value": value, "std": std, "before": before, "before_std": before_std, "accepted": not refused,
+                "refused": refused, "loss": loss,
                 "tracking_rms_before": float(np.sqrt(ref.rss["tracking"] / ref.n["tracking"])),
                 "tracking_rms_after": float(np.sqrt(st.rss["tracking"] / st.n["tracking"])), "state": st}
 

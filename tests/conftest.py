@@ -12,6 +12,7 @@ The suite runs in float64: `jaxsim.enable_x64()` below, before any test module c
 from __future__ import annotations
 
 import json
+import math
 from functools import partial
 
 import jax
@@ -20,6 +21,7 @@ import pytest
 
 import jaxsim
 from jaxsim.config import load_config, parse_config
+from jaxsim.effects import Effect, Param
 from jaxsim.plant import Reference, make_integrator, plant_substep
 
 # The documented path for library users: float64 on before computing (importing jaxsim does not
@@ -115,6 +117,25 @@ def all_effects_model(config=None, noise: bool = True):
     from jaxsim.model import make_model
 
     return make_model(config or load_config("test_stand"), effects={name: {} for name in sorted(REGISTRY)}, noise=noise)
+
+
+UNBALANCE = "test_unbalance"
+
+
+class Unbalance(Effect):
+    """A user's effect outside the package: the gravity torque of an off-centre instrument mass,
+    A sin(theta + phase) on the gear wheel (no shipped effect models it; tests/test_user_effect.py,
+    tests/test_diagnosis_outside.py)."""
+
+    name = UNBALANCE
+    summary = "gravity torque of an off-centre instrument mass, A sin(theta + phase)"
+    parameters = {
+        "amplitude": Param(0.0, "N m", "m g r of the off-centre mass, at the bearing", (0.0, math.inf)),
+        "phase": Param(0.0, "rad", "bearing angle at which the torque is largest, less pi/2"),
+    }
+
+    def force(self, p, ctx, params, mech):
+        return p["amplitude"] * jnp.sin(ctx.theta_gear + p["phase"]) * mech.gear
 
 
 def small_campaign(name: str, space: str) -> str:

@@ -2,17 +2,18 @@
 signature, and fitted from a file the user writes; a true library effect of a form the demo data do not
 use is fitted home. Oracles: the generator's truth (jaxsim.diagnosis.demo, demo_outside)."""
 
+import math
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import UNBALANCE, Unbalance
 
 from jaxsim.config import load_config
 from jaxsim.diagnosis import Analysis
 from jaxsim.diagnosis.demo import HIDDEN, as_runs, scenarios, simulate_scenario
 from jaxsim.diagnosis.demo_outside import OUTSIDE_HIDDEN
-from jaxsim.effects import REGISTRY, Effect, Param, register, unregister
+from jaxsim.effects import REGISTRY, register, unregister
 from jaxsim.effects.user_files import load_effect_file, unload_effect_file
 
 CONFIG = load_config("test_stand")
@@ -110,27 +111,17 @@ def test_a_true_effect_of_another_form_fits_home_beside_another_effect():
     assert fitted["plausible"]
 
 
-class Unbalance(Effect):
-    """An off-centre load: m g r sin(theta - phi) on the instrument (the issue's example; not a library effect)."""
-
-    name = "test_unbalance"
-    summary = "gravity torque of an off-centre load"
-    parameters = {"torque": Param(0.0, "N m", "m g r at the bearing"), "phase": Param(0.0, "rad", "phi")}
-
-    def force(self, p, ctx, params, mech):
-        return -p["torque"] * jnp.sin(ctx.theta_gear - p["phase"]) * mech.gear
-
-
 def test_an_unbalance_is_unexplained_not_blamed():
-    """The replay puts the whole torque through the bearing, so an unbalance (on the gear, against the ground)
-    also leaves the kinematic channel a support twist the model's friction does not make. random_friction
+    """An unbalance (conftest.Unbalance, on the gear, against the ground): the replay puts the whole torque
+    through the bearing, so it also leaves the kinematic channel a support twist the model's friction does not
+    make. random_friction
     explained 70 % of that small excess, 2 % of the whole, and was named; a named effect must now take a tenth of
     the excess over all channels."""
     register(Unbalance())
-    try:
-        runs, _ = simulate_scenario({"test_unbalance": {"torque": 30.0, "phase": 0.7}}, seed=3)
+    try:  # -30 N m sin(theta - 0.7)
+        runs, _ = simulate_scenario({UNBALANCE: {"amplitude": 30.0, "phase": math.pi - 0.7}}, seed=3)
     finally:
-        unregister("test_unbalance")
+        unregister(UNBALANCE)
     runs = as_runs(runs)
     result = Analysis(CONFIG, runs, [r.path.stem for r in runs], tracking=False).diagnose()
     assert result["missing"] == []

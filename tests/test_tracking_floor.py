@@ -66,4 +66,3 @@ def test_noise_free_runs_have_a_small_floor(noisy, monkeypatch):
 def test_runs_without_torque_keep_the_parameters_contact(monkeypatch):
     a, truth = _analysis(True, monkeypatch, drop=("tau_motor",))
     assert a.tracking.initial_contacts(_true_params(a, truth, 0.0)) == [None, None]
-

@@ -1,4 +1,4 @@
-"""An effect written by a user, here, outside the package: registered, then simulated, fitted and
+"""An effect written by a user outside the package (conftest.Unbalance): registered, then simulated, fitted and
 swept with no other change (issue 12: an effect is one file).
 
 The effect is the gravity torque of an off-centre instrument mass, T = A sin(theta + phi) on the
@@ -10,37 +10,23 @@ direct simulation of each campaign scenario built by hand.
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import run_campaign_from_text, small_campaign
+from conftest import UNBALANCE as NAME
+from conftest import Unbalance, run_campaign_from_text, small_campaign
 
 from jaxsim.campaign.layout import RESULTS
 from jaxsim.config import load_config
 from jaxsim.diagnosis import Analysis
 from jaxsim.diagnosis.demo import as_runs, simulate_scenario
-from jaxsim.effects import REGISTRY, Effect, Param, register, unregister
+from jaxsim.effects import REGISTRY, register, unregister
 from jaxsim.mechanics import build_mechanics
 from jaxsim.metrics import window_stats
 from jaxsim.model import make_model
 from jaxsim.profiles import profile_params
 from jaxsim.simulate import simulate
 from jaxsim.trajectory import OMEGA_EARTH
-
-NAME = "test_unbalance"
-
-
-class Unbalance(Effect):
-    name = NAME
-    summary = "gravity torque of an off-centre instrument mass, A sin(theta + phase)"
-    parameters = {
-        "amplitude": Param(0.0, "N m", "m g r of the off-centre mass, at the bearing", (0.0, math.inf)),
-        "phase": Param(0.0, "rad", "bearing angle at which the torque is largest, less pi/2"),
-    }
-
-    def force(self, p, ctx, params, mech):
-        return p["amplitude"] * jnp.sin(ctx.theta_gear + p["phase"]) * mech.gear
 
 
 @pytest.fixture(scope="module")

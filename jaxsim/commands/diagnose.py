@@ -81,17 +81,11 @@ def run(args) -> int:
     width = max([20] + [len(c["effect"]) for c in result["candidates"]])
     print(f"{'effect':<{width}} {'channel':<10} {'explained':>9} {'score':>10} {'vs generic':>10}  significant")
     for c in result["candidates"]:
-        why = f" (implausible: {c['implausible']})" if not c["plausible"] else ""
-        if c["plausible"] and not c["significant"] and c["score"] > 10:
-            if c["excess_explained"] < 0.3:
-                why += f" (takes {100 * c['excess_explained']:.0f} % of its channel's excess, below 30 %)"
-            elif c["total_excess_explained"] < 0.1:
-                why += (f" (takes {100 * c['total_excess_explained']:.0f} % of the excess over all channels, "
-                        "below 10 %)")
-        if "worsens" in c:
-            why += " (it makes the " + ", ".join(
-                f"{ch} channel worse: {w['rms_over_floor_before']:.2f}x -> {w['rms_over_floor_after']:.2f}x its floor"
-                for ch, w in c["worsens"].items()) + ")"
+        # Why it is not named: the score and the margin over the generic terms stand in their own columns; the
+        # shares of the excess are told where those pass (the core's `refused`, test by test).
+        told = ("implausible", "worsens") if {"score", "generic"} & set(c["refused"]) else \
+            ("implausible", "worsens", "excess", "total_excess")
+        why = "".join(f" ({r})" for test, r in c["refused"].items() if test in told)
         print(f"{c['effect']:<{width}} {c['channel']:<10} {100 * c['explained_fraction']:>8.1f}% {c['score']:>10.1f} "
               f"{c['over_generic']:>10.1f}  {'yes' if c['significant'] else 'no'}{why}")
     print("\nmissing: " + (", ".join(result["missing"]) if result["missing"] else "nothing"))

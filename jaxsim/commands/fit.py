@@ -118,8 +118,7 @@ def run(args) -> int:
         unit = result["params"]["load.inertia"]["unit"]
         print(f"  load inertia on the torque channel {value_with_error(it['before'], it['before_std'], unit)}; "
               f"on the tracking channel {value_with_error(it['value'], it['std'], unit)} "
-              + (("(taken, with the other parameters held: the torque channel's is biased "
-                  + ("low" if it["value"] > it["before"] else "high") + " by the encoder noise in its acceleration)")
-                 if it["accepted"] else "(not taken: " + "; ".join(it["refused"]) + ")"))
+              + ("(taken; its error with the other parameters held)" if it["accepted"]
+                 else "(not taken: " + "; ".join(it["refused"]) + ")"))
     print(f"\nwrote {out}" + (f" and {args.plot}" if args.plot else ""))
     return 0

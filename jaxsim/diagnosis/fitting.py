@@ -208,9 +208,9 @@ class Fitter:
         """`tracking_only`: fit on the tracking channel even where the runs allow the replay's channels
         (`Analysis`'s closed-loop inertia refinement)."""
         self.replay = replay
-        self.tracking = tracking if tracking_only or not replay.channels() else None
-        self.channels = (["tracking"] if self.tracking is not None else []) if tracking_only else (
-            replay.channels() or (["tracking"] if self.tracking is not None else []))
+        use_tracking = tracking is not None and (tracking_only or not replay.channels())
+        self.tracking = tracking if use_tracking else None
+        self.channels = ["tracking"] if use_tracking else ([] if tracking_only else replay.channels())
 
     def _runs(self, channel: str) -> list:
         return self.tracking.preps if channel == "tracking" else self.replay.preps_of(channel)

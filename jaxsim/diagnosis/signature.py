@@ -271,8 +271,6 @@ def hint(channel: str, sig: dict, axis: str) -> str:
     s = sig["shares"]
     what = _WHAT.get(channel, channel)
     angle = "angle" if axis == "rotary" else "position"
-    # The group with the best score leads (a per-run time trend, with its many columns, does not win over a
-    # trend in angle that fits as well with four); shares alone would let the most flexible group lead.
     # The largest share leads (at least 30 %), ties within HINT_SHARE_TOLERANCE to the group with the fewest columns
     # (a friction level explains as much as the direction x angle harmonics that contain it). Not the score: on a
     # smooth residual the effective sample count is small and the score then favours the group with fewest

@@ -263,41 +263,58 @@ class Analysis:
                 # with the candidate's own parameters counted (the generic terms are fitted without the base: the
                 # base-like ones are themselves what a base refit would move).
                 on_channel = bic_score(_only(current, channel), _only(st, channel), _width(lay, name))
+                over_generic = on_channel - max(generic_best[channel][1], 0.0)
+                # Each channel's energy in units of its floor energy: (rms / floor)^2.
+                before = {ch: current.rss[ch] / max(floors[ch], 1e-300) for ch in floors}
+                after = {ch: st.rss[ch] / max(floors[ch], 1e-300) for ch in floors}
                 # A true effect fitted with the base improves every channel; one that buys its channel by making
-                # another worse (the rise of that channel's (rms / floor)^2 above WORSENS_LIMIT) is describing a
+                # another worse (that channel's (rms / floor)^2 up by more than WORSENS_LIMIT) is describing a
                 # distortion of the base, not the plant (the thermal drag: harmonic_drive_friction took the
                 # kinematic channel to its floor and the torque channel from 2.84x to 3.10x).
-                worse = {ch: (st.rss[ch] - current.rss[ch]) / max(floors[ch], 1e-300) for ch in current.rss
-                         if ch != channel and ch in floors}
-                worsened = {ch: v for ch, v in worse.items() if v > WORSENS_LIMIT}
-                # The share of what is left over all channels (each channel's excess over its floor energy), not only
-                # of its own channel: an unbalance torque left the torque channel at 6x its floor, and random_friction
-                # was named for 70 % of the kinematic channel's small excess (2 % of the whole).
-                total_excess = sum(max(current.rss[ch] - floors[ch], 0.0) / max(floors[ch], 1e-300) for ch in floors)
-                total_gain = sum(max(current.rss[ch] - st.rss[ch], 0.0) / max(floors[ch], 1e-300) for ch in floors)
-                of_total = total_gain / total_excess if total_excess > 0 else 0.0
+                worsened = [ch for ch in floors if ch != channel and after[ch] - before[ch] > WORSENS_LIMIT]
+                # The share of what is left over all channels, not only of its own channel: an unbalance torque left
+                # the torque channel at 6x its floor, and random_friction was named for 70 % of the kinematic
+                # channel's small excess (2 % of the whole).
+                total_excess = sum(max(before[ch] - 1.0, 0.0) for ch in floors)
+                of_total = (sum(max(before[ch] - after[ch], 0.0) for ch in floors) / total_excess
+                            if total_excess > 0 else 0.0)
+                worsens = {ch: {"rms_over_floor_before": float(np.sqrt(before[ch])),
+                                "rms_over_floor_after": float(np.sqrt(after[ch]))} for ch in worsened}
+                # Why it cannot be named, test by test (empty: it may be).
+                refused = {}
+                if not plausible:
+                    refused["implausible"] = f"implausible: {why}"
+                if worsens:
+                    refused["worsens"] = "; ".join(
+                        f"it makes the {ch} channel worse: {w['rms_over_floor_before']:.2f}x -> "
+                        f"{w['rms_over_floor_after']:.2f}x its floor" for ch, w in worsens.items())
+                if score <= SIGNIFICANCE:
+                    refused["score"] = f"score {score:.1f} not above {SIGNIFICANCE:g}"
+                if over_generic <= GENERIC_MARGIN:
+                    refused["generic"] = f"{over_generic:.1f} above the best generic term, not above {GENERIC_MARGIN:g}"
+                if of_excess < MIN_EXCESS_EXPLAINED:
+                    refused["excess"] = (f"takes {100 * of_excess:.0f} % of its channel's excess, below "
+                                         f"{100 * MIN_EXCESS_EXPLAINED:g} %")
+                if of_total < TOTAL_EXCESS_EXPLAINED:
+                    refused["total_excess"] = (f"takes {100 * of_total:.0f} % of the excess over all channels, below "
+                                               f"{100 * TOTAL_EXCESS_EXPLAINED:g} %")
                 round_scores[name] = {"effect": name, "round": round_, "channel": channel,
                                       "explained_fraction": explained[channel],
                                       "excess_explained": float(of_excess),
                                       "total_excess_explained": float(of_total),
-                                      "score": score, "over_generic": on_channel - max(generic_best[channel][1], 0.0),
+                                      "score": score, "over_generic": over_generic,
                                       "significant": False, "plausible": plausible,
                                       **({"implausible": why} if why else {}),
-                                      **({"worsens": {ch: {"rms_over_floor_before": float(np.sqrt(
-                                          current.rss[ch] / max(floors[ch], 1e-300))), "rms_over_floor_after":
-                                          float(np.sqrt(st.rss[ch] / max(floors[ch], 1e-300)))}
-                                          for ch in worsened}} if worsened else {}),
+                                      **({"worsens": worsens} if worsens else {}),
+                                      "refused": refused,
                                       "params": of_effect(rep, name, "value"),
                                       "stderr": of_effect(rep, name, "std")}
             for name, entry in round_scores.items():
                 if name not in scored or not scored[name]["significant"]:
                     scored[name] = entry
-            # Named only if physical and identified, explaining enough of the excess, and beating the generic terms.
-            eligible = [e for e in round_scores.values() if e["plausible"] and "worsens" not in e
-                        and e["excess_explained"] >= MIN_EXCESS_EXPLAINED
-                        and e["total_excess_explained"] >= TOTAL_EXCESS_EXPLAINED and e["over_generic"] > GENERIC_MARGIN]
-            best = max(eligible, key=lambda e: e["score"], default=None)
-            if best is None or best["score"] <= SIGNIFICANCE:
+            # Named: the best-scoring candidate that no test refused.
+            best = max((e for e in round_scores.values() if not e["refused"]), key=lambda e: e["score"], default=None)
+            if best is None:
                 break
             best["significant"] = True
             scored[best["effect"]] = best

@@ -7,22 +7,35 @@
   torque command held and a polynomial reference theta0 + omega0 t + alpha t^2 / 2.
 
 The suite runs in float64: `jaxsim.enable_x64()` below, before any test module computes.
+
+The suite shares one JAX persistent compilation cache (.pytest_cache/jax-compilation in the
+checkout, unless JAX_COMPILATION_CACHE_DIR is set): the two xdist workers and the `derot`
+subprocesses of the CLI tests (which inherit the variable) load what another process compiled
+instead of compiling the same closed loop again. A fresh clone starts with it empty; a test that
+needs its own (tests/test_campaign_run.py, tests/test_campaign_scaleout.py) sets its own.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 from functools import partial
+from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import pytest
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
+                      str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax-compilation"))
 
-import jaxsim
-from jaxsim.config import load_config, parse_config
-from jaxsim.effects import Effect, Param
-from jaxsim.plant import Reference, make_integrator, plant_substep
+import jax  # noqa: E402  (after the cache directory is in the environment: JAX reads it at import)
+import jax.numpy as jnp  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxsim  # noqa: E402
+from jaxsim.config import load_config, parse_config  # noqa: E402
+from jaxsim.effects import Effect, Param  # noqa: E402
+from jaxsim.plant import Reference, make_integrator, plant_substep  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 
 # The documented path for library users: float64 on before computing (importing jaxsim does not
 # switch it on; make_model would, but many tests compute without a model).

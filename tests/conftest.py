@@ -23,18 +23,18 @@ import os
 from functools import partial
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
+import pytest
+
+import jaxsim
+from jaxsim.config import load_config, parse_config
+from jaxsim.effects import Effect, Param
+from jaxsim.plant import Reference, make_integrator, plant_substep
+
+# The shared compilation cache: in this process, and in the subprocesses through the environment.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
                       str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax-compilation"))
-
-import jax  # noqa: E402  (after the cache directory is in the environment: JAX reads it at import)
-import jax.numpy as jnp  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxsim  # noqa: E402
-from jaxsim.config import load_config, parse_config  # noqa: E402
-from jaxsim.effects import Effect, Param  # noqa: E402
-from jaxsim.plant import Reference, make_integrator, plant_substep  # noqa: E402
-
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 
 # The documented path for library users: float64 on before computing (importing jaxsim does not

@@ -114,9 +114,8 @@ def test_a_true_effect_of_another_form_fits_home_beside_another_effect():
 def test_an_unbalance_is_unexplained_not_blamed():
     """An unbalance (conftest.Unbalance, on the gear, against the ground): the replay puts the whole torque
     through the bearing, so it also leaves the kinematic channel a support twist the model's friction does not
-    make. random_friction
-    explained 70 % of that small excess, 2 % of the whole, and was named; a named effect must now take a tenth of
-    the excess over all channels."""
+    make. random_friction explained 70 % of that small excess, 2 % of the whole, and was named; a named effect
+    must now take a tenth of the excess over all channels."""
     register(Unbalance())
     try:  # -30 N m sin(theta - 0.7)
         runs, _ = simulate_scenario({UNBALANCE: {"amplitude": 30.0, "phase": math.pi - 0.7}}, seed=3)

@@ -524,12 +524,14 @@ class Analysis:
         after = self.fitter.state(st.params, state.n_eff)
         loss = {ch: float(state.n_eff[ch] * np.log(max(after.rss[ch], 1e-300) / max(state.rss[ch], 1e-300)))
                 for ch in self.fitter.channels}
-        refused = ([] if st.rss["tracking"] < ref.rss["tracking"] else ["it does not lower the tracking channel's cost"]) + (
-            [] if abs(value - before) <= INERTIA_TRACKING_BAND * abs(before) else
-            [f"it lies {100 * abs(value / before - 1):.1f} % from the torque channel's, beyond "
-             f"{100 * INERTIA_TRACKING_BAND:g} %"]) + [
-            f"it would cost the {ch} channel {v:.1f} in BIC units (more than {SIGNIFICANCE:g})"
-            for ch, v in loss.items() if v > SIGNIFICANCE]
+        refused = []  # the conditions it fails, each with its figures
+        if not st.rss["tracking"] < ref.rss["tracking"]:
+            refused.append("it does not lower the tracking channel's cost")
+        if abs(value - before) > INERTIA_TRACKING_BAND * abs(before):
+            refused.append(f"it lies {100 * abs(value / before - 1):.1f} % from the torque channel's, beyond "
+                           f"{100 * INERTIA_TRACKING_BAND:g} %")
+        refused += [f"it would cost the {ch} channel {v:.1f} in BIC units (more than {SIGNIFICANCE:g})"
+                    for ch, v in loss.items() if v > SIGNIFICANCE]
         return {"value": value, "std": std, "before": before, "before_std": before_std, "accepted": not refused,
                 "refused": refused, "loss": loss,
                 "tracking_rms_before": float(np.sqrt(ref.rss["tracking"] / ref.n["tracking"])),

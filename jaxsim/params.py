@@ -108,6 +108,9 @@ def as_params(tree) -> Params:
 def merge(const, varying: dict):
     """`const` with the leaves of the nested dict `varying` put in (`varying` may hold a subset of the
     keys at any depth; sections not named in it are shared, not copied). A Params stays a Params."""
+    if isinstance(const, Derived):  # a NamedTuple: its fields replaced
+        return const._replace(**{k: merge(getattr(const, k), v) if isinstance(v, dict) else v
+                                 for k, v in varying.items()})
     out = dict(const)
     for k, v in varying.items():
         out[k] = merge(const[k], v) if isinstance(v, dict) else v

@@ -153,3 +153,14 @@ def test_a_run_split_anywhere_follows_one_reference_schedule():
     # both are the exact track, interpolated between anchors, to rounding
     exact = jax.vmap(lambda t: ClosedLoop(model, params, "field", pp).reference(t))(jnp.arange(80) * model.dt)
     np.testing.assert_allclose(whole.theta_ref, exact.theta, rtol=0, atol=1e-15)
+
+
+def test_velocity_gain_scale_scales_both_velocity_gains_and_keeps_the_pi_corner():
+    """Oracle: configs/micado.toml's Kv = 6.0e5 N m s/rad and Ki = 6.0e6 N m/rad, times the drawn factor."""
+    spec = parse_spec({"config": "micado", "n": 4, "space": {"velocity_gain_scale": {"values": [0.25, 0.5, 2.0]}}},
+                      "t.toml")
+    plan = make_plan(spec)
+    varying, _, _ = scenario_inputs(plan, np.arange(4))
+    scale = np.asarray(plan.design["velocity_gain_scale"])
+    np.testing.assert_allclose(varying["controller"]["velocity_gain"], 6.0e5 * scale, rtol=1e-12)
+    np.testing.assert_allclose(varying["controller"]["velocity_integral_gain"], 6.0e6 * scale, rtol=1e-12)

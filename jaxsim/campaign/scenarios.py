@@ -21,6 +21,7 @@ How the variables enter (SI inside, docs/campaigns.md):
     support.stiffness = support_stiffness (0: the configuration's), support.damping x sqrt(k_S / k_S,config)
     backlash.width    = 0 where anti_backlash >= 0.5
     encoder_error.cos[0] = encoder_graduation_error (arcsec -> rad)
+    controller.velocity_gain, .velocity_integral_gain x velocity_gain_scale (the PI corner kept)
 
 The simulated (preset) track is the commanded one: computed for the mis-pointed
 declination and the delayed hour angle, and started `pre_roll` before the exposure,
@@ -306,6 +307,10 @@ def scenario_inputs(plan: Plan, ids: np.ndarray, substitute: np.ndarray | None =
             if param not in leaves:
                 leaves[param] = np.tile(np.asarray(base["effects"][effect][param], np.float64), (lanes, 1))
             leaves[param][:, index] = rows[name]
+    if _active(spec, ["velocity_gain_scale"], 1.0):
+        c = base["controller"]
+        varying["controller"] = {k: float(c[k]) * rows["velocity_gain_scale"]
+                                 for k in ("velocity_gain", "velocity_integral_gain")}
     if _active(spec, ["support_stiffness"], 0.0):
         varying["support"] = support_leaves(base, support_stiffness(base, rows["support_stiffness"]))
     dec, ha = commanded_track(spec, rows)

@@ -128,6 +128,11 @@ VARIABLES: dict[str, Variable] = {
                               "preloaded against each other) holds the mesh in contact, no free play: "
                               "backlash_width is ignored; < 0.5: the free gap of backlash_width (the test "
                               "stand's)", ("backlash.width",)),
+    "velocity_gain_scale": Variable("1", 1.0, 0.01, 100.0,
+                                    "factor on the velocity loop's gains Kv and Ki together (its PI corner "
+                                    "kept): below ~0.3 on micado Kv nears the steepest Stribeck slope "
+                                    "(Fs - Fc) / vs and the loop may fall into a stick-slip limit cycle "
+                                    "(configs/micado.toml: Kv = 3.3 x that slope)"),
     "encoder_graduation_error": Variable("arcsec", 0.0, 0.0, 60.0,
                                          "amplitude of the band encoder's graduation error at its base order "
                                          "(effect encoder_error: cos[0], at encoder_error.order; seed 5: "

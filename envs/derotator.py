@@ -9,52 +9,61 @@
 ## Description
 
 The classical cascaded controller (jaxsim.controller) tracks the preset field-rotation track of a
-scenario of the campaign scenario space (the default sky sweep: declination, hour angle, Coulomb /
-stiction scale, angle-dependent friction harmonics, mesh backlash, pointing error and start delay;
-jaxsim.campaign). On reset the loop runs alone from rest for `pre_roll` s (the start transient); the
-episode is the following `exposure` s, during which the agent adds a compensation torque to the
-classical torque command, before saturation. By default the episode starts from rest (pre-roll
-one decision, 5 ms): the start transient is where the bearing friction shows (rms over the first 5 s
-of the median of 32 training scenarios: classical 1.76 arcsec, with LuGre compensation 0.33); after
-the campaign's 10 s pre-roll the classical error is down to the 0.01 arcsec sensor-noise floor
-(docs/rl.md). The plant stays float64 (jaxsim.simulate.ClosedLoop); observations and actions
-are float32.
+scenario of the environment's scenario space (jaxsim.rl.scenarios.ENV_SPACE: declination, hour angle,
+friction levels x0.8-1.2 and a friction factor x1-4.8, drifts and steps of the friction within the
+episode, angle harmonics and a random fine-scale friction field over the raceway angle, mesh backlash,
+velocity-loop gains, pointing error and start delay), drawn evenly from its regimes (REGIMES:
+stick_slip, near_zenith, rate_reversal, friction_change, easy_sky; docs/rl.md gives the classical and
+LuGre figures on each). On reset the loop runs alone from rest for `pre_roll` s (default 10 s, the
+campaign's: the start transient and a slew are not what the requirement judges); the episode is the
+following `exposure` s, during which the agent adds a compensation torque to the classical torque
+command, before saturation. The LuGre compensator of `compensation="lugre"` keeps the configuration's
+nominal friction: the plant's friction departs from it in every scenario. The plant stays float64
+(jaxsim.simulate.ClosedLoop); observations and actions are float32.
 
 ## Decision rate
 
 One step = `ticks_per_step` controller periods (default 5 x 1 ms: 200 Hz decisions); the action is
-held over them. Default episode: 5 ms pre-roll, then 10 s = 2000 steps (time limit registered as
-`max_episode_steps=2000`; the env also truncates when its exposure is over): the start transient and
-the settled tracking after it.
+held over them. Default episode: 10 s pre-roll, then 10 s = 2000 steps (time limit registered as
+`max_episode_steps=2000`; the env also truncates when its exposure is over).
 
 ## Action space
 
 `Box(-1, 1, (1,), float32)`: torque a x action_torque, N m at the motor shaft, with action_torque =
 2 Fs / N = twice the nominal bearing stiction over the total gear ratio (micado: 2 x 1700 N m / 4432.9
-= 0.767 N m; the motor's limit is 2 N m; headroom for the friction draws' +20 % stiction and +-10 %
-angle harmonics).
+= 0.767 N m; the motor's limit is 2 N m).
 
 ## Observation space
 
-`Box(low, high, (8,), float32)`, each quantity divided by its unit, clipped to +-10 (sin/cos in [-1, 1]):
+`Box(low, high, (9,), float32)`: only what a real derotator measures (band encoder, motor encoder, torque
+command, torque sensor) and the reference, each quantity divided by its unit, clipped to +-10 (sin/cos in
+[-1, 1]):
 
 | # | quantity | unit (micado value) |
 |---|---|---|
-| 0 | position error theta_ref - band encoder | error_scale = 0.05 arcsec (2.42e-7 rad) |
-| 1 | velocity error omega_ref - motor-encoder velocity / N | Kp x error_scale = 4.85e-6 rad/s |
-| 2 | reference velocity omega_ref | 1e-4 rad/s (field-rotation rates of the sky sweep: ~1e-4) |
+| 0 | position error theta_ref - band encoder | error_scale = 0.1 arcsec (4.85e-7 rad) |
+| 1 | velocity error omega_ref - motor-encoder velocity / N | Kp x error_scale = 9.7e-6 rad/s |
+| 2 | reference velocity omega_ref | 1e-4 rad/s (field-rotation rates: ~1e-4) |
 | 3 | reference acceleration alpha_ref | 1e-7 rad/s^2 |
 | 4, 5 | sin, cos of the bearing angle (encoder; 0 at the track's start) | 1 |
 | 6 | motor-encoder velocity (motor shaft) | N x 1e-4 rad/s = 0.443 rad/s |
 | 7 | classical torque command (command less the action's torque, motor shaft) | Fs / N = 0.3835 N m |
+| 8 | torque sensor: the measured motor torque, motor shaft | Fs / N = 0.3835 N m |
 
 All are taken at the last controller tick of the step.
 
 ## Reward
 
-r = -(mean of e^2 over the step's ticks) / error_scale^2 - 0.01 a^2, e = theta_ref - band encoder
-(the requirement's error). The return over an episode divided by its length is
--(rms / error_scale)^2 - 0.01 mean(a^2); -1e6 if the simulation goes non-finite.
+What the requirement names, on a signal the policy does not observe (privileged: training only): the
+cryostat error c = theta_ref - the cryostat's angle against the ground, support twist included (what
+`derot campaign` judges). With the running statistics of c over the episode's ticks so far (M2 about
+the running mean, PtV) and h(x^2) = x^2 up to x = 1, 2x - 1 beyond,
+f = h(M2 / (N (2 arcsec)^2)) + h((PtV / 6 arcsec)^2), N the episode's ticks, a step's reward is
+-2000 (f_after - f_before) - 0.001 a^2: the return telescopes to
+-2000 [h((std_c / 2 arcsec)^2) + h((PtV_c / 6 arcsec)^2)] - 0.001 sum a^2, the requirement's rms about
+the exposure mean and PtV in its own units (1 each at its limit). -1e6 if the simulation goes
+non-finite. `info` carries `error_rms_arcsec` (the encoder error's rms over the step) and the cryostat
+error's `cryostat_std_arcsec` and `cryostat_ptv_arcsec` over the episode so far.
 
 ## Episode end
 
@@ -64,11 +73,12 @@ registered TimeLimit).
 ## Starting state, scenarios
 
 Each reset draws a plan row uniformly from the simulated scenarios (zenith / altitude limits
-respected) of the training set: the campaign spec (`campaign`, default the sky sweep) with seed
-`scenario_seed` (default 1; the held-out comparison uses seed 0) and `n_scenarios` (4096) rows.
+respected) of the training set: the scenario space (`campaign`, default the regimes above, their
+conditions taken over the episode's window) with seed `scenario_seed` (default 1; the held-out
+comparison uses seed 0) and `n_scenarios` (4096) rows, spread evenly over the regimes.
 `options={"scenario": i}` fixes the row, `options={"variables": {...}}` overrides scenario
-variables (campaign units, jaxsim.campaign.spec.VARIABLES). `info` carries the scenario index and
-its design row; `info["error_rms_arcsec"]` (step) the rms of e over the step's ticks.
+variables (campaign units, jaxsim.campaign.spec.VARIABLES). `info` carries the scenario index, its
+regime and its design row.
 
 ## Rendering
 
@@ -77,7 +87,8 @@ its design row; `info["error_rms_arcsec"]` (step) the rms of e over the step's t
 
 ## Version history
 
-- v0: initial version (issue 6).
+- v0: initial version (issue 6); issue 17: the reward judges the cryostat (privileged), the torque sensor
+  is observed, the scenarios are the hard regimes, the pre-roll is the campaign's 10 s.
 """
 
 from __future__ import annotations
@@ -97,7 +108,7 @@ def build_env_parts(campaign, scenario_seed, n_scenarios, ticks_per_step, pre_ro
                     action_penalty, compensation):
     """What a single and the vector env share: the scenario set, the env spec, the observation/reward
     scales and the single-env action and observation spaces."""
-    scenarios = ScenarioSet(training_spec(campaign, scenario_seed, n_scenarios, compensation))
+    scenarios = ScenarioSet(training_spec(campaign, scenario_seed, n_scenarios, compensation, pre_roll, exposure))
     env_spec = core.make_env_spec(scenarios.model, ticks_per_step, pre_roll, exposure)
     scales = core.make_scales(env_spec, scenarios.constants.params, error_scale_arcsec, action_penalty)
     action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -131,7 +142,7 @@ class DerotatorEnv(gym.Env):
         self._state, obs = core.batched_reset(self.env_spec, self.scales, self.scenarios.constants, scenario)
         obs = np.asarray(obs, np.float32)[0]
         self._errors = []
-        self._info = {"scenario": index, "design": row}
+        self._info = {"scenario": index, "regime": str(self.scenarios.regime(index)[0]), "design": row}
         return obs, dict(self._info)
 
     def step(self, action):
@@ -145,7 +156,9 @@ class DerotatorEnv(gym.Env):
         rms = float(np.sqrt(e2[0])) / ARCSEC
         self._errors.append(rms)
         truncated = bool(step[0] >= self.env_spec.episode_steps)
-        info = {"scenario": self._info["scenario"], "error_rms_arcsec": rms}
+        std, ptv = (float(x[0]) / ARCSEC for x in _get(*core.judge_stats(self._state.judge)))
+        info = {"scenario": self._info["scenario"], "error_rms_arcsec": rms, "cryostat_std_arcsec": std,
+                "cryostat_ptv_arcsec": ptv}
         return obs[0], float(reward[0]), bool(terminated[0]), truncated, info
 
     def render(self):

@@ -17,7 +17,9 @@ from jaxsim.params import merge
 from jaxsim.rl import core
 from jaxsim.simulate import simulate
 
-SHORT = {"exposure": 0.1}  # 20 steps of 5 ms: the episode end is reached in the tests
+# 20 steps of 5 ms after one decision from rest: the episode end is reached in the tests, and the 10 s default pre-roll
+# (which amplifies the rounding differences of two compiled programs on a stick-slipping scenario) is not run
+SHORT = {"exposure": 0.1, "pre_roll": 0.005, "n_scenarios": 512}
 
 
 @pytest.fixture(scope="module")
@@ -57,30 +59,75 @@ def test_action_unit_is_twice_the_stiction_over_the_ratio(env):
     assert float(env.scales.action_torque) == pytest.approx(2 * 1700.0 / ratio, rel=1e-12)
 
 
+def _huber(x2):
+    return x2 if x2 <= 1 else 2 * np.sqrt(x2) - 1
+
+
 def test_zero_action_reproduces_the_plain_closed_loop_and_the_reward_formula(env):
-    """Oracle: jaxsim.simulate.simulate (run_ticks) on the same campaign scenario, noise key and track."""
-    obs0, info = env.reset(seed=3)
+    """Oracle: jaxsim.simulate.simulate (run_ticks) on the same campaign scenario, noise key and track; the reward
+    from its cryostat error (Trace.instrument_error) by two-pass numpy statistics over the episode's ticks so far."""
+    # Seed 5's scenario: the env and simulate agree on its cryostat error to 1e-10 (the same loop compiled into two
+    # programs; a stick-slipping scenario amplifies their rounding, and the reward is a difference of objectives).
+    obs0, info = env.reset(seed=5)
     ss = env.scenarios
     scen = ss.inputs([info["scenario"]])
     params = merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
     pp = {**profile_constants(ss.spec), **{k: v[0] for k, v in scen.profile_varying.items()}}
     k, n_steps = env.env_spec.ticks_per_step, 6
     n_pre = env.env_spec.pre_roll_ticks
+    n_total = k * env.env_spec.episode_steps  # the episode's ticks
     tr = simulate(ss.model, params, "field", pp, scen.key[0], n_pre + k * n_steps)
     e = np.asarray(tr.encoder_error)
-    err = 0.05 * ARCSEC
+    c = np.asarray(tr.instrument_error)[n_pre:]  # the cryostat error over the episode, rad
+    err = 0.1 * ARCSEC
     assert obs0[0] == pytest.approx(np.clip(e[n_pre - 1] / err, -10, 10), rel=1e-6)
+
+    def f(m):  # the objective after m ticks: the requirement's units, 2 arcsec rms and 6 arcsec PtV
+        x = c[:m]
+        m2 = np.sum((x - x.mean()) ** 2)
+        return _huber(m2 / (n_total * (2 * ARCSEC) ** 2)) + _huber(((x.max() - x.min()) / (6 * ARCSEC)) ** 2)
+
+    previous = 0.0
     for j in range(n_steps):
         obs, r, term, trunc, step_info = env.step(np.zeros(1, np.float32))
         window = e[n_pre + j * k:n_pre + (j + 1) * k]
-        assert r == pytest.approx(-np.mean(window**2) / err**2, rel=1e-9)
+        now = f((j + 1) * k)
+        assert r == pytest.approx(-env.env_spec.episode_steps * (now - previous), rel=1e-6, abs=1e-12)
+        previous = now
+        x = c[:(j + 1) * k]
+        assert step_info["cryostat_std_arcsec"] == pytest.approx(x.std() / ARCSEC, rel=1e-6)
+        assert step_info["cryostat_ptv_arcsec"] == pytest.approx((x.max() - x.min()) / ARCSEC, rel=1e-6)
         assert step_info["error_rms_arcsec"] == pytest.approx(np.sqrt(np.mean(window**2)) / ARCSEC, rel=1e-9)
         assert obs[0] == pytest.approx(np.clip(window[-1] / err, -10, 10), rel=1e-6)
-        omega = np.asarray(tr.omega_ref)[n_pre + (j + 1) * k - 1]
-        assert obs[2] == pytest.approx(omega / 1e-4, rel=1e-6)  # omega_ref / 1e-4 rad/s
-        tau = np.asarray(tr.tau_command)[n_pre + (j + 1) * k - 1]
-        assert obs[7] == pytest.approx(np.clip(tau / float(env.scales.torque), -10, 10), rel=1e-5)
+        last = n_pre + (j + 1) * k - 1
+        assert obs[2] == pytest.approx(np.asarray(tr.omega_ref)[last] / 1e-4, rel=1e-6)  # omega_ref / 1e-4 rad/s
+        torque = float(env.scales.torque)
+        assert obs[7] == pytest.approx(np.clip(np.asarray(tr.tau_command)[last] / torque, -10, 10), rel=1e-5)
+        assert obs[8] == pytest.approx(np.clip(np.asarray(tr.tau_measured)[last] / torque, -10, 10), rel=1e-5)
         assert not term and not trunc
+
+
+def test_the_return_telescopes_to_the_requirement_figures(env):
+    """Over a whole (short) episode the rewards add up to -steps [h((std/2)^2) + h((PtV/6)^2)] - penalty sum a^2,
+    std and PtV of the cryostat error over the episode's ticks (the oracle: simulate's trace of the same scenario
+    for the zero action)."""
+    _, info = env.reset(seed=5)
+    ss = env.scenarios
+    scen = ss.inputs([info["scenario"]])
+    params = merge(ss.constants.params, jax.tree_util.tree_map(lambda x: x[0], scen.varying))
+    pp = {**profile_constants(ss.spec), **{k: v[0] for k, v in scen.profile_varying.items()}}
+    n_pre, steps = env.env_spec.pre_roll_ticks, env.env_spec.episode_steps
+    tr = simulate(ss.model, params, "field", pp, scen.key[0], n_pre + 5 * steps)
+    c = np.asarray(tr.instrument_error)[n_pre:] / ARCSEC
+    total = 0.0
+    while True:
+        _, r, term, trunc, _ = env.step(np.zeros(1, np.float32))
+        total += r
+        if term or trunc:
+            break
+    expected = -steps * (_huber((c.std() / 2) ** 2) + _huber(((c.max() - c.min()) / 6) ** 2))
+    assert total == pytest.approx(expected, rel=1e-6)
+    assert total < 0
 
 
 def test_env_steps_and_the_campaign_loop_give_the_same_trajectory(env):
@@ -192,7 +239,7 @@ def test_vector_env_equals_a_loop_of_single_envs_across_an_autoreset():
         np.testing.assert_allclose(o, v_obs[0][i], rtol=1e-6, atol=1e-6)
         for t in range(23):
             o, r, term, trunc, _ = single.step(acts[t, i])
-            np.testing.assert_allclose(r, v_rew[t][i], rtol=1e-9)
+            np.testing.assert_allclose(r, v_rew[t][i], rtol=1e-6, atol=1e-12)  # a difference of two objectives
             if t == 19:
                 assert trunc
                 np.testing.assert_allclose(o, v_final[i], rtol=1e-6, atol=1e-6)

@@ -1,17 +1,17 @@
-"""Training: `derot rl train` (SB3 and diffsim) runs, the SB3 actors convert to JAX exactly, and a short
-gradient-through-the-plant training improves the return on a fixed scenario set."""
+"""Training: `derot rl train` (SB3 and diffsim) runs, the SB3 actors convert to JAX exactly, and
+diffsim's gradient is the derivative of its loss (finite differences) and its training step descends along it."""
 
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import stats
 
 from jaxsim.cli import main
-from jaxsim.rl.diffsim import train_diffsim
-from jaxsim.rl.evaluate import episode_returns
-from jaxsim.rl.policies import Policy, apply_policy, init_mlp, load_policy
+from jaxsim.rl import core
+from jaxsim.rl.diffsim import LOSSES, WINDOW, _update, batch_loss, without_quantisation
+from jaxsim.rl.policies import apply_policy, init_mlp, load_policy
 from jaxsim.rl.scenarios import ScenarioSet, training_spec
 
 
@@ -29,7 +29,7 @@ def test_sb3_training_command_writes_model_log_checkpoints(tmp_path, algo):
 
     model = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo].load(str(out), device="cpu")
     policy = load_policy(out)
-    obs = np.random.default_rng(0).uniform(-3, 3, (64, 8)).astype(np.float32)
+    obs = np.random.default_rng(0).uniform(-3, 3, (64, 9)).astype(np.float32)
     obs[:, 4:6] = np.clip(obs[:, 4:6], -1, 1)
     expected, _ = model.predict(obs, deterministic=True)
     got = np.asarray(apply_policy(policy.layers, policy.activation, policy.output, obs.astype(np.float64)))
@@ -41,21 +41,75 @@ def test_training_refuses_the_held_out_seed(capsys):
     assert "held-out" in capsys.readouterr().err
 
 
-ITERATIONS, BATCH, EXPOSURE = 24, 8, 1.0  # Adam steps, scenarios per step, s of episode (200 steps)
+# One 40-step window (0.2 s) after one decision from rest: the truncated backpropagation is then the exact gradient.
+SHORT = {"pre_roll": 0.005, "exposure": 0.2}
 
 
-def test_diffsim_training_improves_the_return_on_a_fixed_scenario_set():
-    """Paired one-sided Wilcoxon signed-rank test on 24 fixed training-space scenarios (not the batches'
-    draws): trained return > untrained return at p < 0.01. Training and evaluation are deterministic (seeded),
-    so for this seed the outcome is reproducible and the false-failure rate is 0. Over training seeds 0..4
-    (measured, docs/rl.md) every run passed with p = 1.2e-7 (23 of 24 scenarios better, mean return -1.4e6 ->
-    -1.8e5 to -2.3e5): a seed change fails with an estimated rate below 1/5 (0 of 5 observed)."""
-    env = {"exposure": EXPOSURE}
-    policy = train_diffsim(ITERATIONS, seed=0, batch=BATCH, env_kwargs=env, progress=False)
-    untrained = Policy(init_mlp(jax.random.PRNGKey(0), (8, 32, 32, 1)), "tanh", "tanh", {"env": env})
-    ss = ScenarioSet(training_spec())
-    ids = np.random.default_rng(2024).choice(ss.ids, 24, replace=False)
-    before = episode_returns(untrained, ss, ids)
-    after = episode_returns(policy, ss, ids)
-    p = stats.wilcoxon(after, before, alternative="greater").pvalue
-    assert p < 0.01, (p, before.mean(), after.mean())
+@pytest.fixture(scope="module")
+def short_batch():
+    ss = ScenarioSet(training_spec(n=512, pre_roll=SHORT["pre_roll"], exposure=SHORT["exposure"]))
+    spec = core.make_env_spec(ss.model, core.TICKS_PER_STEP, SHORT["pre_roll"], SHORT["exposure"])
+    scales = core.make_scales(spec, ss.constants.params, core.ERROR_SCALE_ARCSEC, core.ACTION_PENALTY)
+    const = core.Constants(without_quantisation(ss.constants.params), ss.constants.profile)
+    scen = ss.inputs(np.random.default_rng(7).choice(ss.ids, 4, replace=False))
+    states, _ = core.batched_reset(spec, scales, const, scen)
+    return spec, scales, const, scen, states
+
+
+@pytest.mark.parametrize("loss", LOSSES)
+def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_it(short_batch, loss):
+    """Oracle: central finite differences of the same loss along a random direction of the weights (float64; one
+    window, so no truncation); a sign error or a gradient lost in the closed loop would fail it."""
+    spec, scales, const, scen, states = short_batch
+    n = spec.episode_steps
+    assert n == WINDOW
+
+    def f(p):
+        return batch_loss(spec, scales, const, p, scen, states, n, WINDOW, loss)
+
+    layers = init_mlp(jax.random.PRNGKey(0), (len(core.OBSERVATION), 32, 32, 1))
+    layers = jax.tree_util.tree_map(lambda x: x * 30.0 if x.shape[-1] == 1 else x, layers)  # acts: not ~0
+    leaves, tree = jax.tree_util.tree_flatten(layers)
+    keys = jax.random.split(jax.random.PRNGKey(1), len(leaves))
+    v = jax.tree_util.tree_unflatten(tree, [jax.random.normal(k, x.shape) for k, x in zip(keys, leaves, strict=True)])
+    g = jax.grad(f)(layers)
+    directional = sum(float(jnp.vdot(a, b))
+                      for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(v), strict=True))
+
+    def central(eps):
+        shifted = [f(jax.tree_util.tree_map(lambda x, d, s=s: x + s * eps * d, layers, v)) for s in (1, -1)]
+        return float(shifted[0] - shifted[1]) / (2 * eps)
+
+    # The stick-slip transitions are steep: the difference quotient converges only below eps ~1e-8 (measured on this
+    # batch: 15 % off at 1e-7, 0.2 % at 1e-8, 2e-5 at 1e-9); float64 round-off stays below 1e-5 there.
+    coarse, fine = central(1e-7), central(1e-9)
+    assert abs(fine - directional) < abs(coarse - directional)
+    assert directional == pytest.approx(fine, rel=2e-4), (directional, fine, coarse)
+
+    # The training step (`_update`: masked layers, clipped Adam) evaluates the same loss and its first move is a
+    # descent direction: Adam's first step is -lr sign(g) elementwise, so its inner product with g is -lr |g|_1.
+    import optax
+
+    optimizer = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(1e-3))
+    mask = jnp.ones(len(core.OBSERVATION))
+    stepped, _, value, norm = _update(spec, scales, const, layers, optimizer.init(layers), scen, states, mask, n,
+                                      WINDOW, optimizer, loss)
+    assert float(value) == pytest.approx(float(f(layers)), rel=1e-12)
+    flat_g = jnp.concatenate([x.ravel() for x in jax.tree_util.tree_leaves(g)])
+    assert float(norm) == pytest.approx(float(jnp.linalg.norm(flat_g)), rel=1e-9)
+    move = jnp.concatenate([(b - a).ravel() for a, b in zip(jax.tree_util.tree_leaves(layers),
+                                                             jax.tree_util.tree_leaves(stepped), strict=True)])
+    assert float(jnp.vdot(move, flat_g)) == pytest.approx(-1e-3 * float(jnp.sum(jnp.abs(flat_g))), rel=1e-3)
+
+
+def test_diffsim_training_runs_and_records_its_run(tmp_path):
+    """The command end to end on a short episode: the checkpoint loads, its meta names the loss and the environment,
+    and the log has one row per iteration."""
+    out = tmp_path / "d.npz"
+    assert main(["rl", "train", "--algo", "diffsim", "--steps", "2", "--envs", "2", "--exposure", "0.2",
+                 "--loss", "log", "--validate-every", "0", "--out", str(out), "--quiet"]) == 0
+    policy = load_policy(out)
+    assert policy.meta["training"]["loss"] == "log" and policy.meta["env"]["exposure"] == 0.2
+    assert policy.layers[0][0].shape == (len(core.OBSERVATION), 32)
+    rows = (tmp_path / "d.csv").read_text().splitlines()
+    assert rows[0].startswith("iteration") and len(rows) == 3

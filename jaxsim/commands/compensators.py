@@ -1,19 +1,25 @@
-"""Compare friction compensators on the same held-out scenarios (docs/rl.md).
+"""Compare friction compensators on the same held-out scenarios, per regime (docs/rl.md).
 
 Runs (a) the classical controller without compensation, (b) with the model-based LuGre
-compensation and (c) each learned compensator (--models; default: the checkpoint shipped in
-jaxsim/rl/data) on the first --n simulated scenarios of the default sky sweep with seed
---scenario-seed (default 0, disjoint from the training seed 1): each scenario as a campaign runs it,
---pre-roll s from rest (not counted, default 10) then the --exposure (default 120 s), batched JAX
-(vmap over scenarios). Prints rms and PtV quantiles and pass fractions (2 arcsec rms and 6 arcsec
-PtV, no tick at the motor's torque limit) per compensator and, for each pair, the paired Wilcoxon
-signed-rank p-value, the bootstrap 95 % CI of the median rms difference and the matched-pairs
-rank-biserial effect size. --out DIR writes results.json, scenarios.csv, cdf.png and
+compensation, its friction model the configuration's nominal one, (c) the oracle bound
+lugre_exact (the LuGre compensation with each scenario's own LuGre levels: labelled so, not a
+compensator a derotator could have) and (d) each learned compensator (--models; default: the
+checkpoints shipped in jaxsim/rl/data) on --n simulated scenarios per regime of the environment's
+scenario space (jaxsim.rl.scenarios.REGIMES: stick_slip, near_zenith, rate_reversal,
+friction_change, easy_sky) with seed --scenario-seed (default 0, disjoint from the training seed 1).
+Each scenario runs as a campaign runs it: --pre-roll s from rest (not counted, default 10), then the
+--exposure (default 120 s), batched JAX (vmap over scenarios). Judged as the campaign judges: the
+cryostat error (preset track minus the cryostat's angle, support twist included), its rms about
+the exposure mean and its PtV (pass: rms <= 2 arcsec, PtV <= 6 arcsec, never at the torque limit).
+Prints, overall and per regime, the rms and PtV quantiles and pass fractions, and the paired
+statistics of every compensator against the classical controller and the nominal LuGre one:
+Wilcoxon signed-rank p, the median rms difference with its bootstrap 95 % interval and the
+matched-pairs rank-biserial effect size. --out DIR writes results.json, scenarios.csv, cdf.png and
 paired_differences.png; --json prints the JSON result alone on stdout.
 
 Examples:
-  derot compensators                                   # 1000 scenarios x 130 s (about 20 min on 2 cores)
-  derot compensators --n 64 --exposure 10 --out out/comp
+  derot compensators                                   # 200 per regime x 130 s (about 8 min on 2 cores)
+  derot compensators --n 16 --exposure 10 --out out/comp
   derot compensators --models out/diffsim.npz out/sac.zip --json
 """
 
@@ -51,7 +57,8 @@ def add_arguments(parser) -> None:
                         help="learned compensators: checkpoints (.npz, derot rl train --algo diffsim) or SB3 "
                              "models (.zip with their .json); default: the shipped ones; none given: only "
                              "classical and lugre")
-    parser.add_argument("--n", type=positive_int, default=1000, help="held-out scenarios (default 1000)")
+    parser.add_argument("--n", type=positive_int, default=200,
+                        help="held-out scenarios per regime (default 200; 5 regimes)")
     parser.add_argument("--scenario-seed", type=nonnegative_int, default=0,
                         help="campaign seed of the held-out scenarios (default 0; must differ from the models' "
                              "training seed)")
@@ -72,6 +79,22 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+def _table(title: str, compensators: dict, pairs: list) -> None:
+    print(f"\n{title}")
+    heads = ("rms p50", "rms p90", "rms max", "PtV p50", "PtV max")
+    print(f"  {'compensator':<20}" + "".join(f"{h + ' [arcsec]':>17}" for h in heads) + f"{'pass [%]':>10}")
+    for name, c in compensators.items():
+        r, p = c["rms_arcsec"], c["ptv_arcsec"]
+        cells = "".join(f"{v:>17.4g}" if v is not None else f"{'-':>17}"
+                        for v in (r["p50"], r["p90"], r["max"], p["p50"], p["max"]))
+        print(f"  {name:<20}" + cells + f"{100 * (c['pass_fraction'] or 0):>10.1f}")
+    print("  pairs (a - b): median rms difference [arcsec] [bootstrap 95 % interval], Wilcoxon signed-rank p, "
+          "matched-pairs rank-biserial (-1..1; < 0: a better); PtV's median difference [arcsec]:")
+    for q in pairs:
+        print(f"    {q['a']} - {q['b']}: {q['median_diff_arcsec']:+.3g} [{q['ci95'][0]:+.3g}, {q['ci95'][1]:+.3g}], "
+              f"p = {q['wilcoxon_p']:.3g}, r = {q['effect_size']:+.3f}; PtV {q['ptv']['median_diff_arcsec']:+.3g}")
+
+
 def run(args) -> int:
     from ..cli import UserError, check_output_dir
     from ..rl.compare import public, run_comparison, shipped_models, write_outputs
@@ -88,21 +111,14 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(public(result), indent=2))
         return 0
-    print(f"{result['scenarios']} held-out scenarios (seed {result['held_out_seed']}), {args.pre_roll:g} s pre-roll + "
-          f"{args.exposure:g} s exposure; error = theta_ref - band encoder [arcsec]; pass: rms <= "
-          f"{result['requirement']['rms_arcsec']:g} arcsec, PtV <= {result['requirement']['ptv_arcsec']:g} arcsec, "
-          "never at the torque limit")
-    heads = ("rms p50", "rms p90", "rms max", "PtV p50", "PtV max")
-    print(f"{'compensator':<22}" + "".join(f"{h + ' [arcsec]':>17}" for h in heads) + f"{'pass [%]':>10}")
-    for name, c in result["compensators"].items():
-        r, p = c["rms_arcsec"], c["ptv_arcsec"]
-        print(f"{name:<22}" + "".join(f"{v:>17.4g}" for v in (r["p50"], r["p90"], r["max"], p["p50"], p["max"]))
-              + f"{100 * c['pass_fraction']:>10.1f}")
-    print("pairs: median of (rms a - rms b) [arcsec] with its bootstrap 95 % interval, Wilcoxon signed-rank p, "
-          "matched-pairs rank-biserial effect size (-1..1):")
-    for q in result["pairs"]:
-        print(f"  {q['a']} - {q['b']}: median {q['median_diff_arcsec']:+.3g} arcsec [{q['ci95'][0]:+.3g}, "
-              f"{q['ci95'][1]:+.3g}], Wilcoxon p = {q['wilcoxon_p']:.3g}, rank-biserial {q['effect_size']:+.3f}")
+    print(f"{result['scenarios']} held-out scenarios (seed {result['held_out_seed']}, {args.n} per regime), "
+          f"{args.pre_roll:g} s pre-roll + {args.exposure:g} s exposure; judged on the cryostat error (support twist "
+          f"included): rms about the exposure mean and PtV [arcsec]; pass: rms <= {result['requirement']['rms_arcsec']:g} "
+          f"arcsec, PtV <= {result['requirement']['ptv_arcsec']:g} arcsec, never at the torque limit; lugre_exact is an "
+          "oracle bound (each scenario's own LuGre levels), not a compensator")
+    _table("overall", result["compensators"], result["pairs"])
+    for name, reg in result["regimes"].items():
+        _table(f"{name} ({reg['n']} scenarios: {reg['description']})", reg["compensators"], reg["pairs"])
     for f in files:
         print(f"wrote {f}", file=sys.stderr)
     return 0

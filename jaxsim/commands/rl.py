@@ -23,18 +23,22 @@ ALGOS = ("sac", "td3", "ppo", "diffsim")
 
 # The environment's defaults come from jaxsim.rl.episode (plain data, so the parser imports no JAX).
 OBSERVATION = tuple(c[0] for c in _COLUMNS)  # the observation's column names, in order
-PRE_ROLL_MS = round(PRE_ROLL * 1e3, 6)  # ms
 STEP_MS = round(TICKS_PER_STEP / RATE_HZ * 1e3, 6)  # ms of plant time per environment step
 
 TRAIN_DESCRIPTION = f"""\
 Train one learned friction compensator on the Derotator-v0 environment
 (docs/rl.md).
 
-An episode is one field-rotation track of the campaign scenario space on the
-micado derotator. The classical closed loop starts from rest and runs alone
-for {PRE_ROLL_MS:g} ms; then, for --exposure s, the compensator adds a torque to the
-classical controller's command once per environment step ({TICKS_PER_STEP} controller
+An episode is one field-rotation track of the environment's scenario space
+on the micado derotator, drawn evenly from its regimes (stick_slip,
+near_zenith, rate_reversal, friction_change, easy_sky; docs/rl.md). The
+classical closed loop starts from rest and runs alone for {PRE_ROLL:g} s (the
+campaign's pre-roll); then, for --exposure s, the compensator adds a torque to
+the classical controller's command once per environment step ({TICKS_PER_STEP} controller
 periods = {STEP_MS:g} ms of plant time; the default {EXPOSURE:g} s episode is {EXPOSURE * 1000 / STEP_MS:.0f} steps).
+The reward is the requirement's: the cryostat error's rms about its mean and
+its PtV over the episode, in units of 2 and 6 arcsec (a privileged signal: the
+policy observes only the sensors, the torque command and the reference).
 
 Training scenarios are drawn with campaign seed --scenario-seed (default 1);
 seed 0 is kept for the held-out comparison of `derot compensators`.
@@ -99,16 +103,21 @@ def add_arguments(parser) -> None:
                    help="the controller the compensator adds to: none (classical, default) or lugre (a residual "
                         "on the model-based LuGre friction compensation)")
     t.add_argument("--exposure", type=float, default=EXPOSURE, metavar="S",
-                   help=f"episode length, s of plant time after the {PRE_ROLL_MS:g} ms classical pre-roll from rest "
+                   help=f"episode length, s of plant time after the {PRE_ROLL:g} s classical pre-roll from rest "
                         f"(default {EXPOSURE:g}: {EXPOSURE * 1000 / STEP_MS:.0f} steps)")
     t.add_argument("--validate-every", type=nonnegative_int, default=25, metavar="N",
-                   help="diffsim: every N Adam iterations measure the environment return (the real plant) on 32 "
-                        "fixed training scenarios and keep the best policy (default 25; 0: off, keep the last); "
+                   help="diffsim: every N Adam iterations measure the environment return (the real plant) on 64 "
+                        "fixed training scenarios and keep the policy of the best median (default 25; 0: off, keep "
+                        "the last); "
                         "sac/td3/ppo: unused")
     t.add_argument("--inputs", default=None, metavar="COLS",
                    help="diffsim: the observation columns the network sees, comma-separated without spaces, "
                         "e.g. position_error,omega_ref,alpha_ref (default all: " + ", ".join(OBSERVATION) +
                         "; docs/rl.md); sac/td3/ppo: unused")
+    t.add_argument("--loss", choices=("reward", "log"), default="reward",
+                   help="diffsim: reward (default), the environment's mean reward; log, log(floor + f) of each "
+                        "episode's requirement objective f (docs/rl.md), so every scenario counts by its relative "
+                        "change; sac/td3/ppo: unused")
     t.add_argument("--quiet", action="store_true", help="no progress bar (on stderr)")
 
 
@@ -139,7 +148,7 @@ def run(args) -> int:
                                            "exposure": args.exposure}, log_csv=log,
                                validate_every=args.validate_every,
                                inputs=tuple(args.inputs.split(",")) if args.inputs else None,
-                               progress=not args.quiet, command=command)
+                               progress=not args.quiet, command=command, loss=args.loss)
         save_policy(args.out, policy)
         tr = policy.meta["training"]
         print(f"diffsim: {args.steps} iterations in {tr['wall_s']} s, loss {tr['first_loss']:.4g} -> "

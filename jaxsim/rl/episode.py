@@ -6,8 +6,9 @@ jaxsim.rl.core builds the environment on them; `derot rl train`'s parser reads t
 
 RATE_HZ = 1000.0  # Hz, the micado controller's rate (jaxsim/configs/micado.toml controller.rate; a test checks it)
 TICKS_PER_STEP = 5  # controller periods per env step: 200 Hz decisions on the 1 kHz micado controller
-PRE_ROLL = 0.005  # s, classical loop alone from rest before the episode's first observation (one decision)
-EXPOSURE = 10.0  # s, the episode (2000 steps of 5 ms): the start transient and the settled tracking after it
+PRE_ROLL = 10.0  # s, classical loop alone from rest before the episode's first observation: the campaign's, so
+# the episode is judged as an exposure is (the start transient and a slew are not the requirement's)
+EXPOSURE = 10.0  # s, the episode (2000 steps of 5 ms): a stretch of an exposure
 DIFFSIM_BATCH = 16  # scenarios (whole episodes) per gradient batch of jaxsim.rl.diffsim
 DIFFSIM_LEARNING_RATE = 3e-3  # Adam's initial step size in diffsim (a cosine decay follows; docs/rl.md)
 
@@ -22,4 +23,5 @@ OBSERVATION: tuple[tuple[str, str, str], ...] = (
     ("motor_velocity", "motor_velocity_scale (rad/s)", "motor-encoder velocity (backward difference), motor shaft"),
     ("classical_torque", "torque_scale (N m)", "motor torque command less the action's torque (the classical "
                                                "controller's part), motor shaft"),
+    ("torque_sensor", "torque_scale (N m)", "the torque sensor's reading of the motor torque, motor shaft"),
 )

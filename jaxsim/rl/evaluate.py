@@ -2,11 +2,17 @@
 
 Each scenario runs as a campaign scenario does (jaxsim.campaign.runner): from rest on its preset
 track, `pre_roll` s (default the campaign's 10 s) whose errors are not counted, then the
-`exposure` (120 s) over which rms and PtV of the encoder error e = theta_ref - band encoder are
-taken (jaxsim.simulate.Summary, restarted at the exposure's start). Compensators:
+`exposure` (120 s) over which the requirement is judged, as the campaign judges it
+(jaxsim.campaign.layout.JUDGED_ON): the cryostat error, the preset track minus the cryostat's angle
+against the ground, support twist included; its rms about the exposure mean and its PtV
+(jaxsim.simulate.Summary's "cryostat" moments, restarted at the exposure's start). Compensators:
 
 - "classical": the cascaded controller alone (compensation "none");
-- "lugre": the same with the model-based LuGre compensation (`make_model(..., compensation="lugre")`);
+- "lugre": the same with the model-based LuGre compensation (`make_model(..., compensation="lugre")`),
+  its friction model the configuration's nominal one, as a compensator identified once would have;
+- "lugre_exact" (`exact`): the oracle bound, the LuGre compensation with each scenario's own LuGre
+  levels (`jaxsim.rl.scenarios.exact_compensator`: what it still does not know is the angle harmonics,
+  the fine-scale field, the drift and the step);
 - a learned policy: the classical controller plus the policy's torque, decided every
   `ticks_per_step` ticks from the environment's observation (jaxsim.rl.core.observe), engaged
   from the policy's training pre-roll on (1 s by default: the state the environment hands it
@@ -26,7 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import ARCSEC
+from ..campaign.layout import JUDGED_ON
 from ..metrics import REQUIREMENT_PTV_ARCSEC, REQUIREMENT_RMS_ARCSEC
+from ..simulate import moments_stats
 from . import core
 from .policies import Policy, apply_policy
 
@@ -38,6 +46,7 @@ class Compensator:
     name: str
     compensation: str = "none"  # the controller's model-based compensation
     policy: Policy | None = None
+    exact: bool = False  # the LuGre compensation with each scenario's own levels (the oracle bound)
 
     @property
     def ticks_per_step(self) -> int:
@@ -50,8 +59,9 @@ class Compensator:
 
 @dataclasses.dataclass
 class Metrics:
-    rms: np.ndarray  # (n,) arcsec
-    ptv: np.ndarray  # (n,) arcsec
+    rms: np.ndarray  # (n,) arcsec, the cryostat error's rms about its exposure mean (the requirement's)
+    ptv: np.ndarray  # (n,) arcsec, its peak-to-valley
+    encoder_rms: np.ndarray  # (n,) arcsec, rms of theta_ref - band encoder (what the loop sees), for reference
     passed: np.ndarray  # (n,) bool
     finite: np.ndarray  # (n,) bool
     saturated: np.ndarray  # (n,) bool
@@ -62,7 +72,8 @@ def _initial(spec, const, scenario):
     loop = core.scenario_loop(spec, const, scenario)
     carry = loop.initial()
     zero = jnp.zeros((), loop.dtype)
-    return core.EnvState(carry, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), core.Row(*([zero] * 6)))
+    return core.EnvState(carry, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), core.Row(*([zero] * 7)),
+                         core.initial_judge(loop.dtype))
 
 
 @partial(jax.jit, static_argnames=("spec",))
@@ -95,8 +106,9 @@ def run_segment(spec, scales, const, scenarios, states, layers, activation, outp
                 a = jnp.where(st.step >= engage, a, 0.0)
             else:
                 a = jnp.zeros((), dtype)
-            carry, row, _ = core.advance(loop, s.key, st.carry, st.tick, a * scales.action_torque, spec.ticks_per_step)
-            return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), a * a
+            carry, row, _, _ = core.advance(loop, s.key, st.carry, st.tick, a * scales.action_torque,
+                                            spec.ticks_per_step)
+            return st._replace(carry=carry, tick=st.tick + spec.ticks_per_step, step=st.step + 1, row=row), a * a
 
         st, a2 = jax.lax.scan(body, st, None, length=n)
         return st, jnp.sum(a2)
@@ -149,7 +161,7 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
         block = np.asarray(ids[start:start + lanes])
         pad = lanes - len(block) if len(ids) > lanes else 0
         rows = np.concatenate([block, np.full(pad, block[0])]) if pad else block
-        scen = ss.inputs(rows)
+        scen = ss.inputs(rows, exact=comp.exact)
         sharding = _lane_sharding(len(rows))
         if sharding is not None:  # several JAX devices (XLA_FLAGS=--xla_force_host_platform_device_count=2)
             scen = jax.device_put(scen, sharding)
@@ -163,19 +175,20 @@ def evaluate_compensator(comp: Compensator, scenario_sets: dict, ids: np.ndarray
                 jax.block_until_ready(a2)
                 progress(len(block) * n / sum(segments))
         summ = jax.device_get(states.carry.summary)
+        judged = moments_stats(summ.signals[JUDGED_ON], summ.n)
         n_act = pre + spec.episode_steps - engage if comp.policy else 1
         results.append({
             "sum2": np.asarray(summ.sum_error2)[:len(block)], "n": np.asarray(summ.n)[:len(block)],
-            "hi": np.asarray(summ.max_error)[:len(block)], "lo": np.asarray(summ.min_error)[:len(block)],
+            "std": judged["std"][:len(block)], "ptv": judged["ptv"][:len(block)],
             "finite": np.asarray(summ.finite)[:len(block)], "sat": np.asarray(summ.n_saturated)[:len(block)] > 0,
             "a": np.sqrt(np.asarray(a2)[:len(block)] / n_act)})
     cat = {k: np.concatenate([r[k] for r in results]) for k in results[0]}
     with np.errstate(invalid="ignore"):
-        rms = np.sqrt(cat["sum2"] / np.maximum(cat["n"], 1)) / ARCSEC
-        ptv = (cat["hi"] - cat["lo"]) / ARCSEC
-    finite = cat["finite"] & np.isfinite(rms)
+        encoder_rms = np.sqrt(cat["sum2"] / np.maximum(cat["n"], 1)) / ARCSEC
+        rms, ptv = cat["std"] / ARCSEC, cat["ptv"] / ARCSEC
+    finite = cat["finite"] & np.isfinite(rms) & np.isfinite(ptv)
     passed = finite & ~cat["sat"] & (rms <= REQUIREMENT_RMS_ARCSEC) & (ptv <= REQUIREMENT_PTV_ARCSEC)
-    return Metrics(rms, ptv, passed, finite, cat["sat"], cat["a"])
+    return Metrics(rms, ptv, encoder_rms, passed, finite, cat["sat"], cat["a"])
 
 
 @partial(jax.jit, static_argnames=("spec", "activation", "output"))
@@ -187,9 +200,10 @@ def _episode_returns(spec, scales, const, scenarios, layers, activation, output)
         def body(st, _):
             obs = core.observe(scales, loop.ratio, st.row).astype(jnp.float32).astype(st.row.omega_ref.dtype)
             a = apply_policy(layers, activation, output, obs).astype(jnp.float32).astype(obs.dtype)
-            carry, row, s2 = core.advance(loop, s.key, st.carry, st.tick, a * scales.action_torque, spec.ticks_per_step)
-            return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row), \
-                core.reward(scales, s2 / spec.ticks_per_step, a)
+            carry, row, _, judge = core.advance(loop, s.key, st.carry, st.tick, a * scales.action_torque,
+                                                spec.ticks_per_step, judge=st.judge)
+            r = core.reward(scales, st.judge, judge, a)
+            return core.EnvState(carry, st.tick + spec.ticks_per_step, st.step + 1, row, judge), r
 
         _, r = jax.lax.scan(body, st, None, length=spec.episode_steps)
         return jnp.sum(r)

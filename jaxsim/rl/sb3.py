@@ -40,8 +40,9 @@ def train_sb3(algo: str, steps: int, seed: int, out: str, n_envs: int | None = N
                   "error_scale_arcsec": core.ERROR_SCALE_ARCSEC, "action_penalty": core.ACTION_PENALTY,
                   "compensation": compensation, "scenario_seed": scenario_seed, "n_scenarios": TRAIN_SCENARIOS,
                   "campaign": None}
-    # Rewards scaled by a running estimate of the return's spread (VecNormalize): a step's reward is -1e3 from rest
-    # (classical, 1.8 arcsec rms), which otherwise swamps SAC's entropy term and the critics. Observations are
+    # Rewards scaled by a running estimate of the return's spread (VecNormalize): a step's reward spans decades over
+    # the regimes (1e-6 on the easy sky, 1e2 where the motor saturates), which otherwise swamps SAC's entropy term
+    # and the critics. Observations are
     # left as the environment scales them, so the trained actor takes the environment's observation as is.
     vec = VecNormalize(VecMonitor(SB3VecEnv(DerotatorVectorEnv(n_envs, **dict(env_kwargs)))), norm_obs=False,
                        norm_reward=True)

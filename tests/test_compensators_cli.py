@@ -57,6 +57,9 @@ def test_json_schema_and_files(run):
         assert reg["n"] == N and set(reg["compensators"]) == names and len(reg["pairs"]) == 5
         for c in reg["compensators"].values():
             assert {"rms_arcsec", "ptv_arcsec", "pass_fraction"} <= set(c)
+    assert set(result["verdict"]) == {"random"}
+    assert set(result["verdict"]["random"]) == {"hard_regimes_won", "hard_regimes_lost", "easy_sky_lost_to",
+                                                "meets_target"}
     for name in ("results.json", "scenarios.csv", "cdf.png", "paired_differences.png"):
         assert (out / name).stat().st_size > 0
 
@@ -162,3 +165,27 @@ def test_a_compensator_ships_with_the_package():
     for m in models:
         p = load_policy(m)
         assert p.meta["command"].startswith("derot rl train") and p.meta["env"]["scenario_seed"] != 0
+
+
+def _pair(a, b, diff, p):
+    return {"a": a, "b": b, "median_diff_arcsec": diff, "wilcoxon_p": p}
+
+
+@pytest.mark.parametrize(("easy", "weak", "meets", "lost_to"), [
+    ((-0.01, 0.5), (-0.2, 1e-4), True, []),            # wins the hard regimes; on the easy sky no significant change
+    ((+0.05, 1e-3), (-0.2, 1e-4), False, ["classical"]),  # wins the hard regimes but loses on the easy sky
+    ((-0.01, 0.5), (-0.2, 0.02), False, []),           # one hard regime not significant at 0.01
+    ((-0.01, 0.5), (+0.1, 1e-5), False, []),           # one hard regime lost against the LuGre compensator
+])
+def test_the_verdict_is_the_issues_target(easy, weak, meets, lost_to):
+    from jaxsim.rl.compare import verdict
+
+    hard = {r: [_pair("m", "classical", -0.3, 1e-6), _pair("m", "lugre", -0.25, 1e-6)]
+            for r in ("stick_slip", "near_zenith", "rate_reversal")}
+    hard["friction_change"] = [_pair("m", "classical", -0.3, 1e-6), _pair("m", "lugre", *weak)]
+    regimes = {r: {"pairs": [_pair("lugre", "classical", 0.0, 0.9), *q]} for r, q in hard.items()}
+    regimes["easy_sky"] = {"pairs": [_pair("m", "classical", *easy), _pair("m", "lugre", -0.01, 0.5)]}
+    v = verdict({"regimes": regimes}, ["m"])["m"]
+    assert v["meets_target"] is meets and v["easy_sky_lost_to"] == lost_to
+    assert ("friction_change" in v["hard_regimes_won"]) is (weak[0] < 0 and weak[1] < 0.01)
+    assert ("friction_change" in v["hard_regimes_lost"]) is (weak[0] > 0)

@@ -257,3 +257,21 @@ def test_sb3_adapter_reports_terminal_observations():
         obs, rew, done, infos = sb.step(np.zeros((2, 1), np.float32))
         assert rew.shape == (2,) and len(infos) == 2
     assert done.all() and all("terminal_observation" in i and i["TimeLimit.truncated"] for i in infos)
+
+
+def test_the_scenario_space_fills_each_regime_with_scenarios_that_meet_its_condition():
+    """The strata of jaxsim.rl.scenarios.REGIMES: n/5 simulated scenarios each, and each scenario where it
+    belongs: stick_slip has the low velocity gains; near_zenith transits 1.5-4 deg from the zenith (the plan's
+    analytic zenith distance); the easy sky has neither."""
+    from jaxsim.rl.scenarios import REGIMES, ScenarioSet, training_spec
+
+    ss = ScenarioSet(training_spec(n=40))
+    regime = ss.regime(ss.ids)
+    names = [r[0] for r in REGIMES]
+    assert {r: int(np.sum(regime == r)) for r in names} == dict.fromkeys(names, 8)
+    gains = np.asarray(ss.plan.design["velocity_gain_scale"])[ss.ids]
+    zenith = np.asarray(ss.plan.min_zenith_distance)[ss.ids]
+    assert np.all(gains[regime == "stick_slip"] <= 0.35)
+    assert np.all((zenith[regime == "near_zenith"] >= 1.5) & (zenith[regime == "near_zenith"] <= 4.0))
+    easy = regime == "easy_sky"
+    assert np.all(gains[easy] == 1.0) and not np.any((zenith[easy] >= 1.5) & (zenith[easy] <= 4.0))

@@ -119,6 +119,13 @@ def run(args) -> int:
     _table("overall", result["compensators"], result["pairs"])
     for name, reg in result["regimes"].items():
         _table(f"{name} ({reg['n']} scenarios: {reg['description']})", reg["compensators"], reg["pairs"])
+    if result["verdict"]:
+        print("\ntarget: lower cryostat rms than classical and lugre on every hard regime (Wilcoxon p < 0.01, median "
+              "difference < 0), not worse than either on easy_sky (p < 0.01):")
+    for name, v in result["verdict"].items():
+        print(f"  {name}: {'MEETS the target' if v['meets_target'] else 'does not meet the target'}; hard regimes won: "
+              f"{', '.join(v['hard_regimes_won']) or 'none'}; lost: {', '.join(v['hard_regimes_lost']) or 'none'}; "
+              f"easy_sky lost to: {', '.join(v['easy_sky_lost_to']) or 'neither'}")
     for f in files:
         print(f"wrote {f}", file=sys.stderr)
     return 0

@@ -17,6 +17,9 @@ from .stats import paired_comparison, quantiles
 
 DATA = Path(__file__).parent / "data"
 ORACLE = "lugre_exact"  # the oracle bound's name in the tables
+BASELINES = ("classical", "lugre")  # what a learned compensator must beat (lugre: the nominal model's)
+EASY = "easy_sky"  # the regime a learned compensator must not lose on; the others are the hard ones
+ALPHA = 0.01  # the target's significance level (issue 17: p < 0.01)
 
 
 def shipped_models() -> list[Path]:
@@ -142,10 +145,33 @@ def run_comparison(models, n: int, pre_roll: float = 10.0, exposure: float = 120
                 "pairs": _pairs(metrics, regime == r)}
             for r in regime_names(ss.spec)},
     }
+    result["verdict"] = verdict(result, [c.name for c in comps if c.policy is not None])
     result["_metrics"] = metrics
     result["_ids"] = ids
     result["_regime"] = regime
     return result
+
+
+def verdict(result: dict, learned: list[str], alpha: float = ALPHA) -> dict:
+    """Per learned compensator, against the target: on each hard regime (every regime but EASY) it *wins* when
+    its cryostat rms is lower than both baselines' (paired Wilcoxon p < alpha and median difference < 0); on
+    EASY it *loses* when it is worse than either (p < alpha, median difference > 0). It meets the target when
+    it wins every hard regime and does not lose on EASY."""
+    regimes = result["regimes"]
+    hard = [r for r in regimes if r != EASY]
+    out = {}
+    for name in learned:
+        def against(r, sign, name=name):
+            pairs = {q["b"]: q for q in regimes[r]["pairs"] if q["a"] == name}
+            return [b for b in BASELINES if b in pairs and pairs[b]["wilcoxon_p"] is not None
+                    and pairs[b]["wilcoxon_p"] < alpha and sign * pairs[b]["median_diff_arcsec"] > 0]
+
+        wins = [r for r in hard if len(against(r, -1)) == len(BASELINES)]
+        loses = against(EASY, +1) if EASY in regimes else []
+        out[name] = {"hard_regimes_won": wins, "hard_regimes_lost": [r for r in hard if against(r, +1)],
+                     "easy_sky_lost_to": loses,
+                     "meets_target": bool(hard) and len(wins) == len(hard) and EASY in regimes and not loses}
+    return out
 
 
 def write_outputs(result: dict, out: str | Path) -> list[Path]:

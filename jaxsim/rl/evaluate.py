@@ -15,8 +15,8 @@ against the ground, support twist included; its rms about the exposure mean and 
   the fine-scale field, the drift and the step);
 - a learned policy: the classical controller plus the policy's torque, decided every
   `ticks_per_step` ticks from the environment's observation (jaxsim.rl.core.observe), engaged
-  from the policy's training pre-roll on (1 s by default: the state the environment hands it
-  first); before that the classical loop runs alone, as in the environment.
+  from the policy's training pre-roll on (10 s by default, the campaign's: the state the environment
+  hands it first); before that the classical loop runs alone, as in the environment.
 
 A scenario passes with: finite, no tick at the motor's torque limit, rms <= 2 arcsec, PtV <= 6 arcsec
 (the campaign's `passed`, whose zenith/altitude flags exclude the scenario beforehand here).

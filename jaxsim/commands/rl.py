@@ -1,7 +1,8 @@
 """Train learned friction compensators on the Derotator-v0 environment (docs/rl.md).
 
-    derot rl train --algo diffsim --steps 150 --seed 0 --out out/diffsim.npz
-    derot rl train --algo sac --steps 20000 --seed 0 --out out/sac.zip
+    derot rl train --algo diffsim --steps 60 --seed 0 --learning-rate 1e-3 --exposure 2 --compensation lugre \
+        --out out/residual.npz
+    derot rl train --algo sac --steps 200000 --seed 0 --out out/sac.zip
 
 `derot rl train --help` lists the algorithms, the files written and every option with its unit.
 sac, td3 and ppo need the `rl` extra (stable-baselines3 and torch: pip install 'derot[rl]'; the
@@ -62,10 +63,10 @@ Algorithms (--algo):
                  iteration).
 
 Examples:
-  derot rl train --algo diffsim --steps 150 --seed 0 --learning-rate 1e-3 \\
-      --out out/diffsim.npz
-  derot rl train --algo sac --steps 20000 --seed 0 --out out/sac.zip
-  derot compensators --models out/diffsim.npz out/sac.zip --n 64 --exposure 10
+  derot rl train --algo diffsim --steps 60 --seed 0 --learning-rate 1e-3 \\
+      --exposure 2 --validate-every 10 --compensation lugre --out out/residual.npz
+  derot rl train --algo sac --steps 200000 --seed 0 --out out/sac.zip
+  derot compensators --models out/residual.npz out/sac.zip --n 40
 """
 
 

@@ -55,7 +55,7 @@ from jaxsim.campaign import load_spec, run_campaign  # the campaign driver
 from jaxsim.rl.compare import shipped_models
 from jaxsim.rl.policies import load_policy
 jaxsim.cli.build_parser(complete=True)
-policies = [load_policy(p) for p in shipped_models()]  # diffsim checkpoints (.npz): numpy and JAX only
+policies = [load_policy(p) for p in shipped_models()]  # checkpoints (.npz): numpy and JAX only
 import gymnasium
 env = gymnasium.make("Derotator-v0", exposure=0.05)  # the gymnasium env itself needs no torch (its steps: JAX;
 # reset and step are left out here: 20 s of compiling, tests/test_env.py runs them)
@@ -64,7 +64,7 @@ print(json.dumps({"n": len(names), "driver": "jaxsim.campaign.driver" in sys.mod
 """)
     assert state["n"] > 50 and state["driver"]
     assert state["policies"] and all(a == "diffsim" for a in state["policies"])
-    assert state["obs"] == [8]
+    assert state["obs"] == [9]  # the sensors and the reference (docs/rl.md)
 
 
 def test_parser_imports_no_torch_and_rl_help_no_jax():

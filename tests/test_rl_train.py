@@ -10,7 +10,7 @@ import pytest
 
 from jaxsim.cli import main
 from jaxsim.rl import core
-from jaxsim.rl.diffsim import LOSSES, WINDOW, _update, batch_loss, without_quantisation
+from jaxsim.rl.diffsim import WINDOW, _update, batch_loss, without_quantisation
 from jaxsim.rl.policies import apply_policy, init_mlp, load_policy
 from jaxsim.rl.scenarios import ScenarioSet, training_spec
 
@@ -56,7 +56,9 @@ def short_batch():
     return spec, scales, const, scen, states
 
 
-@pytest.mark.parametrize("loss", LOSSES)
+# The reward loss here, the log loss through the command below: each compilation of the gradient through the
+# closed loop costs ~1.5 min on 2 cores, so not both losses twice.
+@pytest.mark.parametrize("loss", ["reward"])
 def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_it(short_batch, loss):
     """Oracle: central finite differences of the same loss along a random direction of the weights (float64; one
     window, so no truncation); a sign error or a gradient lost in the closed loop would fail it."""

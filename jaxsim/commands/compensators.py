@@ -18,7 +18,7 @@ matched-pairs rank-biserial effect size. --out DIR writes results.json, scenario
 paired_differences.png; --json prints the JSON result alone on stdout.
 
 Examples:
-  derot compensators                                   # 200 per regime x 130 s, 4 compensators (~10 min, 2 cores)
+  derot compensators                                   # 200 per regime x 130 s, 4 compensators (10-18 min, 2 cores)
   derot compensators --n 16 --exposure 10 --out out/comp
   derot compensators --models out/residual.npz out/sac.zip --json
 """

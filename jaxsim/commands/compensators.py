@@ -97,7 +97,7 @@ def _table(title: str, compensators: dict, pairs: list) -> None:
 
 def run(args) -> int:
     from ..cli import UserError, check_output_dir
-    from ..rl.compare import public, run_comparison, shipped_models, write_outputs
+    from ..rl.compare import ALPHA, BASELINES, EASY, public, run_comparison, shipped_models, write_outputs
 
     if args.out is not None:
         check_output_dir(args.out, "--out")  # before the simulations, not after them
@@ -120,8 +120,8 @@ def run(args) -> int:
     for name, reg in result["regimes"].items():
         _table(f"{name} ({reg['n']} scenarios: {reg['description']})", reg["compensators"], reg["pairs"])
     if result["verdict"]:
-        print("\ntarget: lower cryostat rms than classical and lugre on every hard regime (Wilcoxon p < 0.01, median "
-              "difference < 0), not worse than either on easy_sky (p < 0.01):")
+        print(f"\ntarget: lower cryostat rms than {' and '.join(BASELINES)} on every hard regime (Wilcoxon p < {ALPHA:g}, "
+              f"median difference < 0), not worse than either on {EASY} (p < {ALPHA:g}):")
     for name, v in result["verdict"].items():
         print(f"  {name}: {'MEETS the target' if v['meets_target'] else 'does not meet the target'}; hard regimes won: "
               f"{', '.join(v['hard_regimes_won']) or 'none'}; lost: {', '.join(v['hard_regimes_lost']) or 'none'}; "

@@ -137,7 +137,7 @@ def huber(x2):
 def objective(scales: Scales, j: Judge):
     """f = huber(M2 / (N rms^2)) + huber((PtV / ptv)^2): -episode_steps f is the episode's return so far (without
     the action penalty); at the episode's end M2 / N is the cryostat error's variance about its mean."""
-    ptv = jnp.where(j.n > 0, j.max - j.min, 0.0)
+    _, ptv = judge_stats(j)
     return huber(j.m2 / (scales.exposure_ticks * scales.rms**2)) + huber((ptv / scales.ptv) ** 2)
 
 

@@ -72,7 +72,7 @@ def _initial(spec, const, scenario):
     loop = core.scenario_loop(spec, const, scenario)
     carry = loop.initial()
     zero = jnp.zeros((), loop.dtype)
-    return core.EnvState(carry, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), core.Row(*([zero] * 7)),
+    return core.EnvState(carry, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), core.Row(*([zero] * len(core.Row._fields))),
                          core.initial_judge(loop.dtype))
 
 

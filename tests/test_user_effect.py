@@ -96,7 +96,9 @@ def test_swept_by_its_parameter_path(unbalance, tmp_path_factory):
                          jax.random.fold_in(jax.random.PRNGKey(spec.seed), s), n_pre + n_exp)
         t = np.asarray(trace.t)
         ins = window_stats(t, np.asarray(trace.instrument_error), start=spec.pre_roll - 0.5 * model.dt)
-        assert float(ds["cryostat_mean"].values[s]) == pytest.approx(ins["mean"], rel=1e-6)
+        # arcsec: the batched campaign and this single run are compiled apart and round apart; the
+        # loop's friction carries that to ~1e-6 arcsec in the mean, 1e-5 in the PtV (measured)
+        assert float(ds["cryostat_mean"].values[s]) == pytest.approx(ins["mean"], abs=1e-5)
         assert float(ds["cryostat_ptv"].values[s]) == pytest.approx(ins["ptv"], abs=1e-4)  # arcsec
         rms.append(ins["rms"])
     assert rms[1] > rms[0] + 0.01  # arcsec: the swept torque is seen (support twist and tracking)

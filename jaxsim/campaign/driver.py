@@ -61,6 +61,8 @@ def run_campaign(spec: CampaignSpec, out, executor=None, resume: bool = False, q
     executor = executor or InProcess()
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
+    if resume:
+        results.check_resumable(out, spec)  # a wrong directory is refused before the plan's seconds of work
     plan = make_plan(spec)  # every check of the spec and its configuration, before a cluster starts
     with executor.session(log):
         if resume and spec.lanes == 0:  # automatic lanes: the ones the campaign ran with (its results' bits)

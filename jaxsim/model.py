@@ -12,6 +12,7 @@ off — is static.
 
 from __future__ import annotations
 
+import functools
 import re
 from typing import NamedTuple
 
@@ -54,7 +55,7 @@ def make_model(config: Config, effects: dict[str, dict] | None = None, compensat
     structure = Structure(config.has("transmission"), config.has("support"), config.has("cold_structure"))
     sections = {section: {k: jnp.asarray(e.value) for k, e in entries.items()}
                 for section, entries in config.sections.items()}
-    derived = Derived(feedforward_inertia=bearing_referred_inertia(structure, sections),
+    derived = Derived(feedforward_inertia=_referred_inertia(structure, sections),
                       compensator=dict(sections["friction"]))  # nominal model, unchanged by perturbations
     # The configuration's [effects.*] tables first; `effects` adds effects and overrides their parameters.
     merged = {name: dict(ov) for name, ov in getattr(config, "effect_overrides", dict)().items()}
@@ -73,6 +74,13 @@ def make_model(config: Config, effects: dict[str, dict] | None = None, compensat
         compensation=compensation,
     )
     return model, params
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _referred_inertia(structure, sections):
+    """bearing_referred_inertia compiled as one program: eagerly, its some thirty small operations compiled one
+    by one (~1 s at a process's first model)."""
+    return bearing_referred_inertia(structure, sections)
 
 
 def cast_params(params: Params, dtype) -> Params:

@@ -57,11 +57,15 @@ def short_batch():
 
 
 # The reward loss here, the log loss through the command below: each compilation of the gradient through the
-# closed loop costs ~1.5 min on 2 cores, so not both losses twice.
+# closed loop costs ~1.5 min on 2 cores, so one here: the gradient is read from the training step's Adam state.
 @pytest.mark.parametrize("loss", ["reward"])
 def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_it(short_batch, loss):
     """Oracle: central finite differences of the same loss along a random direction of the weights (float64; one
-    window, so no truncation); a sign error or a gradient lost in the closed loop would fail it."""
+    window, so no truncation); a sign error or a gradient lost in the closed loop would fail it. The gradient is
+    the one the training step (`_update`: masked layers, clipped Adam) computes: after a first step from zero,
+    Adam's first moment is (1 - b1) x the clipped gradient."""
+    import optax
+
     spec, scales, const, scen, states = short_batch
     n = spec.episode_steps
     assert n == WINDOW
@@ -71,10 +75,21 @@ def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_
 
     layers = init_mlp(jax.random.PRNGKey(0), (len(core.OBSERVATION), 32, 32, 1))
     layers = jax.tree_util.tree_map(lambda x: x * 30.0 if x.shape[-1] == 1 else x, layers)  # acts: not ~0
+    b1, lr = 0.9, 1e-3
+    optimizer = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(lr, b1=b1))
+    mask = jnp.ones(len(core.OBSERVATION))
+    stepped, opt_state, value, norm = _update(spec, scales, const, layers, optimizer.init(layers), scen, states, mask,
+                                              n, WINDOW, optimizer, loss)
+    adam = next(s for s in jax.tree_util.tree_leaves(opt_state, is_leaf=lambda x: isinstance(x, optax.ScaleByAdamState))
+                if isinstance(s, optax.ScaleByAdamState))
+    g = jax.tree_util.tree_map(lambda m: m / (1.0 - b1) * max(float(norm), 1.0), adam.mu)  # undo Adam's mean, the clip
+    assert float(value) == pytest.approx(float(f(layers)), rel=1e-12)  # the step evaluates the same loss
+    flat_g = jnp.concatenate([x.ravel() for x in jax.tree_util.tree_leaves(g)])
+    assert float(norm) == pytest.approx(float(jnp.linalg.norm(flat_g)), rel=1e-9)
+
     leaves, tree = jax.tree_util.tree_flatten(layers)
     keys = jax.random.split(jax.random.PRNGKey(1), len(leaves))
     v = jax.tree_util.tree_unflatten(tree, [jax.random.normal(k, x.shape) for k, x in zip(keys, leaves, strict=True)])
-    g = jax.grad(f)(layers)
     directional = sum(float(jnp.vdot(a, b))
                       for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(v), strict=True))
 
@@ -88,20 +103,11 @@ def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_
     assert abs(fine - directional) < abs(coarse - directional)
     assert directional == pytest.approx(fine, rel=2e-4), (directional, fine, coarse)
 
-    # The training step (`_update`: masked layers, clipped Adam) evaluates the same loss and its first move is a
-    # descent direction: Adam's first step is -lr sign(g) elementwise, so its inner product with g is -lr |g|_1.
-    import optax
-
-    optimizer = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(1e-3))
-    mask = jnp.ones(len(core.OBSERVATION))
-    stepped, _, value, norm = _update(spec, scales, const, layers, optimizer.init(layers), scen, states, mask, n,
-                                      WINDOW, optimizer, loss)
-    assert float(value) == pytest.approx(float(f(layers)), rel=1e-12)
-    flat_g = jnp.concatenate([x.ravel() for x in jax.tree_util.tree_leaves(g)])
-    assert float(norm) == pytest.approx(float(jnp.linalg.norm(flat_g)), rel=1e-9)
+    # The step's first move is a descent direction: Adam's first step is -lr sign(g) elementwise, so its inner
+    # product with g is -lr |g|_1.
     move = jnp.concatenate([(b - a).ravel() for a, b in zip(jax.tree_util.tree_leaves(layers),
                                                              jax.tree_util.tree_leaves(stepped), strict=True)])
-    assert float(jnp.vdot(move, flat_g)) == pytest.approx(-1e-3 * float(jnp.sum(jnp.abs(flat_g))), rel=1e-3)
+    assert float(jnp.vdot(move, flat_g)) == pytest.approx(-lr * float(jnp.sum(jnp.abs(flat_g))), rel=1e-3)
 
 
 def test_diffsim_training_runs_and_records_its_run(tmp_path):

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from .spec import DERIVED, CampaignError, CampaignSpec
-from .tracks import commanded_track, track_zenith_distances
+from .tracks import commanded_track, jitted, track_zenith_distances
 
 
 def _sobol(d: int, n: int, seed: int) -> np.ndarray:
@@ -93,7 +93,9 @@ def classify(spec: CampaignSpec, design: dict[str, np.ndarray]) -> dict[str, np.
     """The DERIVED quantities of each scenario of `design`, from the preset track over the exposure."""
     import jax.numpy as jnp
 
-    from ..trajectory import OMEGA_EARTH, field_rotation_rate
+    from ..trajectory import OMEGA_EARTH
+
+    field_rotation_rate = jitted("field_rotation_rate")
 
     shifted = {**design, "start_delay": design["start_delay"] + spec.pre_roll}  # the track from the exposure start
     zmin, zmax = track_zenith_distances(spec, shifted, spec.exposure)

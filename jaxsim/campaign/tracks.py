@@ -6,6 +6,7 @@ Shared by the design (jaxsim.campaign.sampling: the strata's conditions) and the
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -36,17 +37,28 @@ def track_zenith_distances(spec: CampaignSpec, design: dict[str, np.ndarray], du
     At fixed declination the altitude rises with cos(h): the track comes closest to the zenith at
     the hour angle of the interval nearest to transit (h = 0) and lowest at an end or at the lower
     culmination (h = pi)."""
-    from ..trajectory import OMEGA_EARTH, zenith_distance
+    from ..trajectory import OMEGA_EARTH
 
     dec, h0 = commanded_track(spec, design)
     h0 = np.mod(h0 + math.pi, 2 * math.pi) - math.pi  # [-pi, pi)
     h1 = h0 + OMEGA_EARTH * duration  # < h0 + pi for tracks of <= 12 h
 
     def zd(h):
-        return np.rad2deg(np.asarray(zenith_distance(dec, h), np.float64))
+        return np.rad2deg(np.asarray(jitted("zenith_distance")(dec, h), np.float64))
 
     zmin = zd(np.clip(0.0, h0, h1))
     zmax = np.maximum(zd(h0), zd(h1))
     lower = (h0 <= math.pi) & (h1 >= math.pi)
     zmax = np.where(lower, np.maximum(zmax, zd(np.full_like(h0, math.pi))), zmax)
     return zmin, zmax
+
+
+@functools.cache
+def jitted(name: str):
+    """jax.jit of a jaxsim.trajectory function, compiled once per shape: called eagerly on arrays of a
+    design, each of its some hundred operations would compile on its own (~6 s per campaign start)."""
+    import jax
+
+    from .. import trajectory
+
+    return jax.jit(getattr(trajectory, name))

@@ -38,6 +38,7 @@ import math
 from typing import Any, ClassVar, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from ..fastmath import sincos
 
@@ -58,7 +59,8 @@ class Param:
     def outside(self, value) -> bool:
         """True if any element of `value` lies outside `bounds`."""
         lo, hi = self.bounds
-        return bool(((jnp.asarray(value) < lo) | (jnp.asarray(value) > hi)).any())
+        v = np.asarray(value)  # numpy: a concrete value, and no compilation per comparison
+        return bool(((v < lo) | (v > hi)).any())
 
 
 class MeshReplay(NamedTuple):

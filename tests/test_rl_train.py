@@ -10,7 +10,8 @@ import pytest
 
 from jaxsim.cli import main
 from jaxsim.rl import core
-from jaxsim.rl.diffsim import WINDOW, _update, batch_loss, without_quantisation
+from jaxsim.rl.diffsim import WINDOW, _optimizer, _update, batch_loss, without_quantisation
+from jaxsim.rl.episode import DIFFSIM_LEARNING_RATE
 from jaxsim.rl.policies import apply_policy, init_mlp, load_policy
 from jaxsim.rl.scenarios import ScenarioSet, training_spec
 
@@ -41,24 +42,26 @@ def test_training_refuses_the_held_out_seed(capsys):
     assert "held-out" in capsys.readouterr().err
 
 
-# One 40-step window (0.2 s) after one decision from rest: the truncated backpropagation is then the exact gradient.
-SHORT = {"pre_roll": 0.005, "exposure": 0.2}
+# One 40-step window (0.2 s) after the classical pre-roll: the truncated backpropagation is then the exact gradient.
+# The environment, batch, optimizer and loss are the training command's below (--envs 2 --exposure 0.2 --steps 2
+# --loss log), so that the command finds the training step compiled here (each compilation of the gradient through
+# the closed loop costs ~1.5 min on 2 cores).
+SHORT = {"pre_roll": core.PRE_ROLL, "exposure": 0.2}
+ITERATIONS, BATCH = 2, 2
 
 
 @pytest.fixture(scope="module")
 def short_batch():
-    ss = ScenarioSet(training_spec(n=512, pre_roll=SHORT["pre_roll"], exposure=SHORT["exposure"]))
+    ss = ScenarioSet(training_spec(pre_roll=SHORT["pre_roll"], exposure=SHORT["exposure"]))
     spec = core.make_env_spec(ss.model, core.TICKS_PER_STEP, SHORT["pre_roll"], SHORT["exposure"])
     scales = core.make_scales(spec, ss.constants.params, core.ERROR_SCALE_ARCSEC, core.ACTION_PENALTY)
     const = core.Constants(without_quantisation(ss.constants.params), ss.constants.profile)
-    scen = ss.inputs(np.random.default_rng(7).choice(ss.ids, 4, replace=False))
+    scen = ss.inputs(np.random.default_rng(7).choice(ss.ids, BATCH, replace=False))
     states, _ = core.batched_reset(spec, scales, const, scen)
     return spec, scales, const, scen, states
 
 
-# The reward loss here, the log loss through the command below: each compilation of the gradient through the
-# closed loop costs ~1.5 min on 2 cores, so one here: the gradient is read from the training step's Adam state.
-@pytest.mark.parametrize("loss", ["reward"])
+@pytest.mark.parametrize("loss", ["log"])  # the command's below (the reward: jaxsim.rl.core, tests/test_env.py)
 def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_it(short_batch, loss):
     """Oracle: central finite differences of the same loss along a random direction of the weights (float64; one
     window, so no truncation); a sign error or a gradient lost in the closed loop would fail it. The gradient is
@@ -75,8 +78,8 @@ def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_
 
     layers = init_mlp(jax.random.PRNGKey(0), (len(core.OBSERVATION), 32, 32, 1))
     layers = jax.tree_util.tree_map(lambda x: x * 30.0 if x.shape[-1] == 1 else x, layers)  # acts: not ~0
-    b1, lr = 0.9, 1e-3
-    optimizer = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(lr, b1=b1))
+    b1, lr = 0.9, DIFFSIM_LEARNING_RATE  # optax.adam's default b1; the cosine schedule's first rate
+    optimizer = _optimizer(DIFFSIM_LEARNING_RATE, ITERATIONS)  # the training command's
     mask = jnp.ones(len(core.OBSERVATION))
     stepped, opt_state, value, norm = _update(spec, scales, const, layers, optimizer.init(layers), scen, states, mask,
                                               n, WINDOW, optimizer, loss)
@@ -97,8 +100,8 @@ def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_
         shifted = [f(jax.tree_util.tree_map(lambda x, d, s=s: x + s * eps * d, layers, v)) for s in (1, -1)]
         return float(shifted[0] - shifted[1]) / (2 * eps)
 
-    # The stick-slip transitions are steep: the difference quotient converges only below eps ~1e-8 (measured on this
-    # batch: 15 % off at 1e-7, 0.2 % at 1e-8, 2e-5 at 1e-9); float64 round-off stays below 1e-5 there.
+    # The stick-slip transitions are steep: the difference quotient converges only below eps ~1e-8 (measured on a
+    # reward-loss batch: 15 % off at 1e-7, 0.2 % at 1e-8, 2e-5 at 1e-9); float64 round-off stays below 1e-5 there.
     coarse, fine = central(1e-7), central(1e-9)
     assert abs(fine - directional) < abs(coarse - directional)
     assert directional == pytest.approx(fine, rel=2e-4), (directional, fine, coarse)
@@ -114,8 +117,8 @@ def test_diffsim_training_runs_and_records_its_run(tmp_path):
     """The command end to end on a short episode: the checkpoint loads, its meta names the loss and the environment,
     and the log has one row per iteration."""
     out = tmp_path / "d.npz"
-    assert main(["rl", "train", "--algo", "diffsim", "--steps", "2", "--envs", "2", "--exposure", "0.2",
-                 "--loss", "log", "--validate-every", "0", "--out", str(out), "--quiet"]) == 0
+    assert main(["rl", "train", "--algo", "diffsim", "--steps", str(ITERATIONS), "--envs", str(BATCH), "--exposure",
+                 str(SHORT["exposure"]), "--loss", "log", "--validate-every", "0", "--out", str(out), "--quiet"]) == 0
     policy = load_policy(out)
     assert policy.meta["training"]["loss"] == "log" and policy.meta["env"]["exposure"] == 0.2
     assert policy.layers[0][0].shape == (len(core.OBSERVATION), 32)

@@ -85,10 +85,12 @@ def test_diffsim_gradient_is_the_derivative_of_its_loss_and_training_steps_down_
                                               n, WINDOW, optimizer, loss)
     adam = next(s for s in jax.tree_util.tree_leaves(opt_state, is_leaf=lambda x: isinstance(x, optax.ScaleByAdamState))
                 if isinstance(s, optax.ScaleByAdamState))
-    g = jax.tree_util.tree_map(lambda m: m / (1.0 - b1) * max(float(norm), 1.0), adam.mu)  # undo Adam's mean, the clip
+    clipped = jax.tree_util.tree_map(lambda m: m / (1.0 - b1), adam.mu)  # Adam's mean undone
     assert float(value) == pytest.approx(float(f(layers)), rel=1e-12)  # the step evaluates the same loss
+    # the clip: to unit norm above it (`norm` is the step's unclipped norm; the finite differences below check it)
+    assert float(optax.tree.norm(clipped)) == pytest.approx(min(float(norm), 1.0), rel=1e-9)
+    g = jax.tree_util.tree_map(lambda c: c * max(float(norm), 1.0), clipped)
     flat_g = jnp.concatenate([x.ravel() for x in jax.tree_util.tree_leaves(g)])
-    assert float(norm) == pytest.approx(float(jnp.linalg.norm(flat_g)), rel=1e-9)
 
     leaves, tree = jax.tree_util.tree_flatten(layers)
     keys = jax.random.split(jax.random.PRNGKey(1), len(leaves))

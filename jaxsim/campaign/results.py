@@ -102,23 +102,24 @@ def _differences(a: dict, b: dict, prefix="") -> list[str]:
     return out
 
 
-def _refuse_other_spec(out, manifest: dict, spec: CampaignSpec, otherwise: str | None) -> None:
-    """Raise the refusal to resume `out` with `spec` when their specs differ (listing how); when they
-    do not, raise with `otherwise` as the reason, or return if it is None."""
+def _spec_differences(manifest: dict, spec: CampaignSpec) -> list[str]:
+    """How `spec` differs from the spec recorded in `manifest` (chunk layout and source aside)."""
     ignore = {"chunk_size", "source"} | ({"lanes"} if spec.lanes == 0 else set())  # 0: the recorded lanes
     old = {k: v for k, v in manifest.get("spec", {}).items() if k not in ignore}
-    diff = _differences(old, {k: v for k, v in spec.hash_dict().items() if k not in ignore})
-    if not diff and otherwise is None:
-        return
-    detail = "; ".join(diff[:6]) if diff else otherwise
-    raise CampaignError(f"{out}: the campaign there has another spec ({detail}); refusing to resume it with "
-                        "this one (start a new --out, or resume without a campaign file)")
+    return _differences(old, {k: v for k, v in spec.hash_dict().items() if k not in ignore})
+
+
+def _other_spec(out, detail: str) -> CampaignError:
+    return CampaignError(f"{out}: the campaign there has another spec ({detail}); refusing to resume it with "
+                         "this one (start a new --out, or resume without a campaign file)")
 
 
 def check_resumable(out, spec: CampaignSpec) -> None:
     """Before the plan is made (seconds of work): refuse to resume `out` with a spec that differs from
     the one recorded there. The configuration's values are compared later, against the plan's hash."""
-    _refuse_other_spec(out, read_manifest(out), spec, None)
+    diff = _spec_differences(read_manifest(out), spec)
+    if diff:
+        raise _other_spec(out, "; ".join(diff[:6]))
 
 
 def prepare_output(out, plan: Plan, spec: CampaignSpec, resume: bool, log) -> tuple[CampaignSpec, set[int]]:
@@ -133,7 +134,8 @@ def prepare_output(out, plan: Plan, spec: CampaignSpec, resume: bool, log) -> tu
         return spec, set()
     manifest = read_manifest(out)
     if manifest.get("spec_hash") != plan.hash:
-        _refuse_other_spec(out, manifest, spec, "the configuration's values differ")
+        diff = _spec_differences(manifest, spec)
+        raise _other_spec(out, "; ".join(diff[:6]) if diff else "the configuration's values differ")
     size = int(manifest["chunk_size"])
     if spec.chunk_size and spec.chunk_size != size and plan.spec.chunk_size:
         log(f"resume: keeping the directory's chunk size {size} (asked: {spec.chunk_size})")

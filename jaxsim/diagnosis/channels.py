@@ -143,15 +143,30 @@ def _support_replay(params, friction, h, start, dtype):
     return th, acc
 
 
-@partial(jax.jit, static_argnames=("model", "has_motor"))
-def predict_channels(model, params: dict, data: dict, has_motor: bool):
-    """Full-rate predictions (torque at the motor, kinematic theta_motor/N - theta) for concatenated runs.
+@partial(jax.jit, static_argnames=("model", "has_motor", "lengths"))
+def predict_channels(model, params: dict, data: dict, has_motor: bool, lengths: tuple[int, ...]):
+    """Full-rate predictions (torque at the motor, kinematic theta_motor/N - theta) of the runs, concatenated.
 
-    `data` (`Replay.data`): t, theta (raw), v, a, tau, dtau (the low-passed torque's derivative),
+    `data` (`Replay.data`): "runs", each run's samples padded to the longest (`_predict_runs`'s inputs
+    with a leading run axis), and "sensed_torque"; `lengths` (`Replay.lengths`): each run's samples.
+    The runs are replayed side by side (vmap), not one after another: the replay's scans are sequential,
+    and their forward-mode Jacobians cost per step more than per run (8 runs x 375 s at 200 Hz,
+    friction_scale's 5 parameters: 5.9 s concatenated, 1.6 s side by side; the prediction alone
+    0.35 s and 0.48 s)."""
+    sensed = data["sensed_torque"]
+    out = jax.vmap(lambda run: _predict_runs(model, params, {**run, "sensed_torque": sensed}, has_motor))(data["runs"])
+    return tuple(jnp.concatenate([o[i, :n] for i, n in enumerate(lengths)]) for o in out)
+
+
+def _predict_runs(model, params: dict, data: dict, has_motor: bool):
+    """`predict_channels` for concatenated runs (one run, in `predict_channels`).
+
+    `data`: t, theta (raw), v, a, tau, dtau (the low-passed torque's derivative),
     sensed_torque (1.0: the configuration's torque_signal is "sensed", `torque_sample_lead`),
     theta_motor (raw), vm, am (motor shaft), h (step to the next sample, s), start (1.0 at the first
-    sample of a run), start_index and start_window (each run's first sample and first EDGE_S),
-    contact_index and contact_sign (the mesh's first contact)."""
+    sample of a run; the padding after a run is marked as starts too, so that nothing couples across it),
+    start_index and start_window (each run's first sample and first EDGE_S), contact_index and
+    contact_sign (the mesh's first contact)."""
     st = model.structure
     mech = build_mechanics(st, params)
     dtype = mech.M.dtype
@@ -281,28 +296,35 @@ class Replay:
             self.runs.pop("kinematic", None)
         self.bounds = np.cumsum([0] + [p.n for p in preps])
 
-        def cat(get):
-            return jnp.asarray(np.concatenate([get(p) for p in preps]))
+        longest = max(p.n for p in preps)
 
-        zeros = [np.zeros(p.n) for p in preps]
-        self.data = {
-            "t": cat(lambda p: p.t), "theta": cat(lambda p: p.theta), "v": cat(lambda p: p.v),
-            "a": cat(lambda p: p.a),
-            "tau": cat(lambda p: p.tau if p.tau is not None else np.zeros(p.n)),
-            "dtau": cat(lambda p: derivative(lowpass(p.tau, p.dt, p.cutoff_hz), p.dt) if p.tau is not None
+        def pad(get):  # (runs, longest): each run's samples, its last repeated after its end
+            return jnp.asarray(np.stack([np.pad(np.asarray(get(p), dtype=float), (0, longest - p.n), mode="edge")
+                                         for p in preps]))
+
+        window = self._window(preps)
+        start = np.ones((len(preps), longest))
+        for i, p in enumerate(preps):
+            start[i, 1:p.n] = 0.0
+        runs_data = {
+            "t": pad(lambda p: p.t), "theta": pad(lambda p: p.theta), "v": pad(lambda p: p.v),
+            "a": pad(lambda p: p.a),
+            "tau": pad(lambda p: p.tau if p.tau is not None else np.zeros(p.n)),
+            "dtau": pad(lambda p: derivative(lowpass(p.tau, p.dt, p.cutoff_hz), p.dt) if p.tau is not None
                         else np.zeros(p.n)),
-            "theta_motor": cat(lambda p: p.theta_motor if self.has_motor else np.zeros(p.n)),
-            "vm": cat(lambda p: p.vm if self.has_motor else np.zeros(p.n)),
-            "am": cat(lambda p: p.am if self.has_motor else np.zeros(p.n)),
-            "h": cat(lambda p: np.full(p.n, p.dt)),
-            "sensed_torque": jnp.asarray(1.0 if torque_signal == "sensed" else 0.0),
-            "start": jnp.asarray(np.concatenate([np.r_[1.0, z[1:]] for z in zeros])),
-            "start_index": jnp.asarray(self.bounds[:-1]),
-            "start_window": jnp.asarray(np.stack([b + np.arange(self._window(preps)) for b in self.bounds[:-1]])),
+            "theta_motor": pad(lambda p: p.theta_motor if self.has_motor else np.zeros(p.n)),
+            "vm": pad(lambda p: p.vm if self.has_motor else np.zeros(p.n)),
+            "am": pad(lambda p: p.am if self.has_motor else np.zeros(p.n)),
+            "h": pad(lambda p: np.full(p.n, p.dt)),
+            "start": jnp.asarray(start),
+            "start_index": jnp.zeros((len(preps), 1), dtype=int),
+            "start_window": jnp.asarray(np.broadcast_to(np.arange(window), (len(preps), 1, window))),
         }
         idx, sign = self.first_contact(model, params, preps, self.bounds) if self.has_kinematic else (self.bounds[:-1], None)
-        self.data["contact_index"] = jnp.asarray(idx)
-        self.data["contact_sign"] = jnp.asarray(np.ones(len(preps)) if sign is None else sign)
+        runs_data["contact_index"] = jnp.asarray((np.asarray(idx) - self.bounds[:-1])[:, None])
+        runs_data["contact_sign"] = jnp.asarray((np.ones(len(preps)) if sign is None else np.asarray(sign))[:, None])
+        self.data = {"runs": runs_data, "sensed_torque": jnp.asarray(1.0 if torque_signal == "sensed" else 0.0)}
+        self.lengths = tuple(int(p.n) for p in preps)
         self.keep = []
         for p in preps:
             m = len(decimate(np.zeros(p.n), p.q))
@@ -382,7 +404,7 @@ class Replay:
         return [decimate(getattr(p, name), p.q)[self.keep[i]] for i, p in enumerate(self.preps)]
 
     def predict_full(self, params) -> dict[str, np.ndarray]:
-        tau_pred, kin_pred = predict_channels(self.model, params, self.data, self.has_motor)
+        tau_pred, kin_pred = predict_channels(self.model, params, self.data, self.has_motor, self.lengths)
         return {"torque": np.asarray(tau_pred), "kinematic": np.asarray(kin_pred)}
 
     def residuals(self, params) -> dict[str, dict]:

@@ -95,26 +95,53 @@ def _element(x, index):
     return x if index is None else x[index]
 
 
-def _with(leaf, index, value):
+def _with(leaf, index, value, xp=jnp):
     """The leaf with element `index` set to value (index None: a scalar leaf replaced)."""
-    return value if index is None else jnp.asarray(leaf).at[index].set(value)
+    if index is None:
+        return value
+    if xp is np:
+        out = np.array(leaf, dtype=float)
+        out[index] = value
+        return out
+    return jnp.asarray(leaf).at[index].set(value)
 
 
-def apply_layout(layout: tuple[Entry, ...], x, scales, params):
-    """The parameter tree with the layout's leaves set from x."""
+def apply_layout(layout: tuple[Entry, ...], x, scales, params, xp=jnp):
+    """The parameter tree with the layout's leaves set from x; `xp` np: in numpy, for concrete values outside
+    a trace (eagerly in JAX, its indexing and scatters compiled a small program each: about 260 in a
+    diagnose, 45 s of compilation)."""
     i = 0
     for e in layout:
         if e.kind == "value":
-            value = x[i] * scales[i]
-            leaf = jnp.asarray(_get(params, e.path))
-            params = _set(params, e.path, value if e.index is None else leaf.at[e.index].set(value))
+            params = _set(params, e.path, _with(_get(params, e.path), e.index, x[i] * scales[i], xp))
         else:
             u, w = x[i] * scales[i], x[i + 1] * scales[i + 1]
-            amp, ph = jnp.sqrt(u * u + w * w), jnp.arctan2(w, u)
-            params = _set(params, e.path, _with(_get(params, e.path), e.index, amp))
-            params = _set(params, e.phase_path, _with(_get(params, e.phase_path), e.index, ph))
+            amp, ph = xp.sqrt(u * u + w * w), xp.arctan2(w, u)
+            params = _set(params, e.path, _with(_get(params, e.path), e.index, amp, xp))
+            params = _set(params, e.phase_path, _with(_get(params, e.phase_path), e.index, ph, xp))
         i += e.width
     return params
+
+
+def leaves_and_jacobian(layout: tuple[Entry, ...], x, scales) -> tuple[np.ndarray, np.ndarray]:
+    """The leaves the layout sets (amplitude then phase for a polar entry) and their Jacobian in x (the
+    covariance's transformation, `parameter_report`): a value entry is x scale; a polar one
+    A = |(u, w)|, phase = atan2(w, u), with (u, w) = (x_i s_i, x_i+1 s_i+1)."""
+    x, scales = np.asarray(x, dtype=float), np.asarray(scales, dtype=float)
+    values, T = np.zeros(x.size), np.zeros((x.size, x.size))
+    i = 0
+    for e in layout:
+        if e.kind == "value":
+            values[i], T[i, i] = x[i] * scales[i], scales[i]
+        else:
+            u, w = x[i] * scales[i], x[i + 1] * scales[i + 1]
+            a2 = u * u + w * w
+            amp = np.sqrt(a2)
+            values[i], values[i + 1] = amp, np.arctan2(w, u)
+            T[i, i], T[i, i + 1] = scales[i] * u / amp, scales[i + 1] * w / amp
+            T[i + 1, i], T[i + 1, i + 1] = -scales[i] * w / a2, scales[i + 1] * u / a2
+        i += e.width
+    return values, T
 
 
 def read_layout(layout, params) -> tuple[np.ndarray, np.ndarray]:
@@ -169,12 +196,12 @@ def base_layout(model, params, channels) -> tuple[Entry, ...]:
     return tuple(out)
 
 
-@partial(jax.jit, static_argnames=("model", "layout", "has_motor"))
-def _pred_and_jac(model, layout, has_motor, x, scales, params, data):
+@partial(jax.jit, static_argnames=("model", "layout", "has_motor", "lengths"))
+def _pred_and_jac(model, layout, has_motor, lengths, x, scales, params, data):
     """Predictions and their Jacobian in x, transposed: (parameters, samples) per channel, the layout its
     decimation filters fastest in (forward mode; the primal computed once, as jacfwd's aux)."""
     def f(x):
-        out = predict_channels(model, apply_layout(layout, x, scales, params), data, has_motor)
+        out = predict_channels(model, apply_layout(layout, x, scales, params), data, has_motor, lengths)
         return out, out
 
     jac, pred = jax.jacfwd(f, has_aux=True)(x)
@@ -257,7 +284,7 @@ class Fitter:
         meas = tr.measured()
 
         def apply(x):
-            return jax.tree_util.tree_map(np.asarray, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales), params))
+            return jax.tree_util.tree_map(np.asarray, apply_layout(layout, x, scales, params, np))
 
         def evaluate(x, jac=True):
             pred, J = tr.evaluate(apply, x, keys, jacobian=jac)
@@ -293,11 +320,11 @@ class Fitter:
 
             def evaluate(x, jac=True):  # the Jacobian comes with the predictions (one pass, primal shared)
                 if not jac:
-                    pred = predict_channels(self.replay.model, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales),
-                                                                            params), data, self.replay.has_motor)
+                    pred = predict_channels(self.replay.model, apply_layout(layout, x, scales, params, np), data,
+                                            self.replay.has_motor, self.replay.lengths)
                     return self._weighted(pred, None, measured, weights, channels)
-                args = (self.replay.model, layout, self.replay.has_motor, jnp.asarray(x), jnp.asarray(scales), params,
-                        data)
+                args = (self.replay.model, layout, self.replay.has_motor, self.replay.lengths, jnp.asarray(x),
+                        jnp.asarray(scales), params, data)
                 return self._weighted(*_pred_and_jac(*args), measured, weights, channels)
 
         r, J = evaluate(x)
@@ -350,7 +377,7 @@ class Fitter:
                 lam *= 10
             if not improved or rel < 1e-5:
                 break
-        fitted = jax.tree_util.tree_map(np.asarray, apply_layout(layout, jnp.asarray(x), jnp.asarray(scales), params))
+        fitted = jax.tree_util.tree_map(np.asarray, apply_layout(layout, x, scales, params, np))
         st = self.state(fitted, reference.n_eff)
         Ja = J[:, act]
         dof = max(r.size - int(act.sum()), 1)
@@ -420,18 +447,7 @@ def parameter_report(state: FitState) -> dict:
     if not layout:
         return {}
 
-    def leaves(xv):
-        p = apply_layout(layout, xv, jnp.asarray(scales), state.params)
-        out = []
-        for e in layout:
-            v = _get(p, e.path)
-            out.append(v if e.index is None else v[e.index])
-            if e.kind == "polar":
-                out.append(_element(_get(p, e.phase_path), e.index))
-        return jnp.stack([jnp.asarray(o, dtype=float) for o in out])
-
-    values = np.asarray(leaves(jnp.asarray(x)))
-    T = np.asarray(jax.jacfwd(leaves)(jnp.asarray(x)))
+    values, T = leaves_and_jacobian(layout, x, scales)
     std = np.sqrt(np.clip(np.diag(T @ cov @ T.T), 0, None))
     report: dict = {}
     i = 0
@@ -449,3 +465,4 @@ def parameter_report(state: FitState) -> dict:
                 slot["value"].append(float(v))
                 slot["std"].append(float(s))
     return report
+

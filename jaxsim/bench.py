@@ -162,21 +162,54 @@ def float32_error(batch: int, n_ticks: int) -> dict:
 
 # ----------------------------------------------------------------------------------------------- all
 
+# Vector extensions that decide how fast a tick's lanes run, in the order printed: x86 (the "flags" line of
+# /proc/cpuinfo) and Arm (its "Features" line). FMA matters beside the width: XLA contracts a*b+c only
+# where the target has it.
+VECTOR_EXTENSIONS = {"sse4_2": "SSE4.2", "avx": "AVX", "avx2": "AVX2", "fma": "FMA", "avx512f": "AVX-512F",
+                     "avx512dq": "AVX-512DQ", "avx512vl": "AVX-512VL", "avx512_bf16": "AVX-512-BF16",
+                     "amx_tile": "AMX", "asimd": "NEON", "sve": "SVE", "sve2": "SVE2"}
+
+
+def cpu_description(cpuinfo: str) -> dict:
+    """{"cpu": model name, "vector_extensions": [...]} from the text of /proc/cpuinfo (its first
+    processor's entries; "cpu" is None where the text names no model)."""
+    model, flags = None, set()
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip().lower()
+        if key in ("model name", "cpu model") and model is None:
+            model = value.strip()
+        elif key in ("flags", "features") and not flags:
+            flags = set(value.split())
+    return {"cpu": model, "vector_extensions": [name for flag, name in VECTOR_EXTENSIONS.items() if flag in flags]}
+
+
 def machine_info() -> dict:
     import jax
 
-    cpu = platform.processor() or platform.machine()
+    cpu, extensions = platform.processor() or platform.machine(), None
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        cpu = names[0] if names else cpu
-    except OSError:
+            described = cpu_description(f.read())
+        cpu, extensions = described["cpu"] or cpu, described["vector_extensions"]
+    except OSError:  # not Linux: the model as the platform names it, the extensions unknown
         pass
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+    return {"cpu": cpu, "vector_extensions": extensions, "cores": os.cpu_count(), "platform": platform.platform(),
             "python": platform.python_version(), "jax": jax.__version__, "numpy": np.__version__,
             "jax_devices": len(jax.devices()), "jax_backend": jax.default_backend(),
             "xla_flags": os.environ.get("XLA_FLAGS", ""), "load_average_start": list(load) if load else None}
+
+
+def cpu_line(machine: dict) -> str:
+    """'AMD EPYC 7B13 (SSE4.2 AVX AVX2 FMA, no AVX-512)': the CPU and the vector extensions its figures
+    come from."""
+    ext = machine.get("vector_extensions")
+    if ext is None:
+        return f"{machine['cpu']} (vector extensions unknown)"
+    x86 = any(e.startswith(("SSE", "AVX")) for e in ext)
+    wide = "" if not x86 or any(e.startswith("AVX-512") for e in ext) else ", no AVX-512"
+    return f"{machine['cpu']} ({' '.join(ext) or 'no vector extensions listed'}{wide})"
 
 
 def run_bench(batches=BATCHES, ticks: int = 500, repeat: int = 5, dtypes=DTYPES, impls=IMPLS,
@@ -260,7 +293,7 @@ def format_report(report: dict) -> str:
     m = report["machine"]
     lines = [f"derot bench: {report['settings']['config']}, {report['settings']['profile']}, "
              f"noise {'on' if report['settings']['noise'] else 'off'}; {report['settings']['step']}",
-             f"machine: {m['cpu']}, {m['cores']} cores, JAX {m['jax']} on {m['jax_devices']} host device(s), "
+             f"machine: {cpu_line(m)}, {m['cores']} cores, JAX {m['jax']} on {m['jax_devices']} host device(s), "
              f"numpy {m['numpy']}; load average {_load(m.get('load_average_start'))} -> "
              f"{_load(m.get('load_average_end'))} (shared machine: rates are noisy)",
              "",

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from jaxsim.bench import format_report, targets
+from jaxsim.bench import cpu_description, cpu_line, format_report, targets
 from jaxsim.cli import main
 
 TINY = ["--batches", "1,2", "--ticks", "20", "--repeat", "1", "--seconds", "0.02", "--error-batch", "2",
@@ -31,6 +31,39 @@ def test_bench_json_report(capsys):
     assert report["targets"]["jax_float64_batch_10000"] is None  # not run at 10 000 here
     text = format_report(report)
     assert "float32 vs float64" in text and "numpy-loop" in text
+    assert cpu_line(report["machine"]) in text  # the CPU and its vector extensions beside the figures
+
+
+# Excerpts of /proc/cpuinfo as Linux writes them (one processor entry; flags shortened).
+EPYC = """processor\t: 0
+vendor_id\t: AuthenticAMD
+model name\t: AMD EPYC 7B13 64-Core Processor
+flags\t\t: fpu vme sse sse2 ssse3 fma cx16 sse4_1 sse4_2 popcnt aes xsave avx f16c rdrand avx2 bmi2
+"""
+XEON = """processor\t: 0
+model name\t: Intel(R) Xeon(R) Platinum 8375C CPU @ 2.90GHz
+flags\t\t: fpu sse4_2 avx fma avx2 avx512f avx512dq avx512cd avx512bw avx512vl
+processor\t: 1
+model name\t: Intel(R) Xeon(R) Platinum 8375C CPU @ 2.90GHz
+flags\t\t: fpu sse4_2 avx fma avx2 avx512f avx512dq avx512cd avx512bw avx512vl
+"""
+GRAVITON = """processor\t: 0
+BogoMIPS\t: 243.75
+Features\t: fp asimd evtstrm aes pmull sha1 sha2 crc32 atomics fphp asimdhp cpuid sve sve2
+CPU implementer\t: 0x41
+"""
+
+
+def test_the_cpu_is_described_with_its_vector_extensions():
+    epyc = cpu_description(EPYC)
+    assert epyc == {"cpu": "AMD EPYC 7B13 64-Core Processor", "vector_extensions": ["SSE4.2", "AVX", "AVX2", "FMA"]}
+    assert cpu_line(epyc) == "AMD EPYC 7B13 64-Core Processor (SSE4.2 AVX AVX2 FMA, no AVX-512)"
+    xeon = cpu_description(XEON)
+    assert xeon["vector_extensions"] == ["SSE4.2", "AVX", "AVX2", "FMA", "AVX-512F", "AVX-512DQ", "AVX-512VL"]
+    assert "no AVX-512" not in cpu_line(xeon)
+    arm = cpu_description(GRAVITON)
+    assert arm == {"cpu": None, "vector_extensions": ["NEON", "SVE", "SVE2"]}
+    assert cpu_line({"cpu": "aarch64", "vector_extensions": None}) == "aarch64 (vector extensions unknown)"
 
 
 def test_targets_are_judged_at_batch_10000():

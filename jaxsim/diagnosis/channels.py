@@ -275,7 +275,8 @@ def _predict_runs(model, params: dict, data: dict, has_motor: bool):
 
 
 class Replay:
-    """Runs prepared for replay through one model structure (concatenated, full rate).
+    """Runs prepared for replay through one model structure (full rate: replayed side by side, the predictions
+    and residuals concatenated run after run).
 
     `runs`: channel -> indices of the runs it is formed from (`jaxsim.diagnosis.plan`; default: what
     the runs' columns allow). A run without `tau_motor` is replayed with zero torque (its predictions

@@ -150,9 +150,8 @@ def predict_channels(model, params: dict, data: dict, has_motor: bool, lengths: 
     `data` (`Replay.data`): "runs", each run's samples padded to the longest (`_predict_runs`'s inputs
     with a leading run axis), and "sensed_torque"; `lengths` (`Replay.lengths`): each run's samples.
     The runs are replayed side by side (vmap), not one after another: the replay's scans are sequential,
-    and their forward-mode Jacobians cost per step more than per run (8 runs x 375 s at 200 Hz,
-    friction_scale's 5 parameters: 5.9 s concatenated, 1.6 s side by side; the prediction alone
-    0.35 s and 0.48 s)."""
+    and their forward-mode Jacobians cost per step more than per run (figures: docs/diagnosis.md,
+    "Speed")."""
     sensed = data["sensed_torque"]
     out = jax.vmap(lambda run: _predict_runs(model, params, {**run, "sensed_torque": sensed}, has_motor))(data["runs"])
     return tuple(jnp.concatenate([o[i, :n] for i, n in enumerate(lengths)]) for o in out)

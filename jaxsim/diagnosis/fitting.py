@@ -108,8 +108,8 @@ def _with(leaf, index, value, xp=jnp):
 
 def apply_layout(layout: tuple[Entry, ...], x, scales, params, xp=jnp):
     """The parameter tree with the layout's leaves set from x; `xp` np: in numpy, for concrete values outside
-    a trace (eagerly in JAX, its indexing and scatters compiled a small program each: 160 in the
-    diagnose benchmark, about 45 s of compilation)."""
+    a trace (eagerly in JAX, its indexing and scatters compiled a small program each; docs/diagnosis.md,
+    "Speed")."""
     i = 0
     for e in layout:
         if e.kind == "value":

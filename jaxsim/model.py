@@ -36,6 +36,9 @@ class Model(NamedTuple):
     substeps: int  # plant substeps per controller period
     noise: bool  # sensor noise on
     compensation: str  # none | lugre (model-based friction compensation in the torque loop)
+    # Parameters compiled in as constants: (path, dtype, shape, values) per leaf (jaxsim.specialise; empty: every
+    # parameter a run-time argument, the general tick).
+    constants: tuple = ()
 
 
 def make_model(config: Config, effects: dict[str, dict] | None = None, compensation: str = "none",

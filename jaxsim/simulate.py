@@ -38,6 +38,7 @@ from .plant import (
     tick_friction_levels,
 )
 from .profiles import PROFILES, SMOOTH_PROFILES, evaluate, prepare
+from .specialise import bind_constants
 
 
 class Trace(NamedTuple):
@@ -212,7 +213,9 @@ class ClosedLoop:
     tracking replay, so a scenario gets the same numerics on every road."""
 
     def __init__(self, model, params, profile: str, profile_p: dict):
-        params = prepared(model, as_params(params))  # effects' per-scenario tables, once
+        # The batch's shared parameters as constants where the model has them (jaxsim.specialise), then the
+        # effects' per-scenario tables, once.
+        params = prepared(model, bind_constants(model, as_params(params)))
         self.model, self.params, self.profile = model, params, profile
         self.raw_profile_p = profile_p
         self.profile_p = prepare(profile, profile_p)  # track constants once, not per substep

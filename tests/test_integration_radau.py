@@ -19,6 +19,7 @@ import pytest
 from oracles import radau_reference as oracle
 
 from jaxsim.simulate import simulate
+from jaxsim.specialise import specialise
 
 ARCSEC = oracle.ARCSEC
 
@@ -71,6 +72,23 @@ def test_issue_acceptance_at_the_documented_substeps(reference, run):
     angle, friction = oracle.errors(trace, reference, substeps)
     assert angle < ISSUE_ANGLE_TOL, f"bearing angle {angle / ARCSEC:.3g} arcsec off Radau at {substeps} substeps"
     assert friction < ISSUE_FRICTION_TOL * fs, f"friction {100 * friction / fs:.3g} % of Fs off Radau"
+
+
+def test_the_specialised_tick_meets_the_issue_as_the_general_one_does(reference, run):
+    """The tick with the Stribeck exponent compiled in (jaxsim.specialise: |x| for |x|^1): the same
+    errors against Radau at the documented substeps, to rounding."""
+    import jax
+
+    substeps, fs, general = run(ACCURATE_SUBSTEPS)
+    model, params, profile_p, n_ticks = oracle.segment(ACCURATE_SUBSTEPS)
+    sm = specialise(model, params)
+    assert sm.constants and float(params["friction"]["stribeck_exponent"]) == 1.0
+    trace = simulate(sm, params, oracle.PROFILE, profile_p, jax.random.PRNGKey(0), n_ticks)
+    angle, friction = oracle.errors(trace, reference, substeps)
+    assert angle < ISSUE_ANGLE_TOL, f"bearing angle {angle / ARCSEC:.3g} arcsec off Radau at {substeps} substeps"
+    assert friction < ISSUE_FRICTION_TOL * fs, f"friction {100 * friction / fs:.3g} % of Fs off Radau"
+    angle_g, friction_g = oracle.errors(general, reference, substeps)
+    assert abs(angle - angle_g) < 1e-6 * ISSUE_ANGLE_TOL and abs(friction - friction_g) < 1e-6 * ISSUE_FRICTION_TOL * fs
 
 
 def test_default_substeps_accuracy(reference, run):

@@ -3,6 +3,7 @@
     python benchmarks/campaign_bench.py                     # 10 000 scenarios x (10 s pre-roll + 120 s)
     python benchmarks/campaign_bench.py --n 1024 --exposure 20
     python benchmarks/campaign_bench.py --json bench.json   # the figures as JSON too
+    python benchmarks/campaign_bench.py --ticks specialised # the specialised tick alone
 
 What it runs: `jaxsim.campaign.run_campaign` on the default sky sweep (micado; dec x ha x
 friction draws, Sobol; position-dependent friction and backlash compiled in) with `--n`
@@ -10,7 +11,10 @@ scenarios of `--pre-roll` + `--exposure` seconds, in this fresh process, into a 
 directory (or `--out`): wall time from the start of the campaign to summary.json,
 compilation included (the first chunk holds it; the script prints the first chunk's
 time apart), and scenario-steps/s (simulated scenarios x ticks / wall; one step = one
-scenario advanced one 1 ms controller period).
+scenario advanced one 1 ms controller period). It runs the campaign twice in the same process, with
+the general tick (every parameter a run-time argument: spec tick = "general") and with the
+specialised one (the parameters the scenarios share compiled in, jaxsim.specialise: the default),
+and prints both side by side; the target is judged on the specialised one.
 
 The vectorised numpy step, in the same run, for the ratio: `jaxsim.numpy_reference.
 run_vectorised` on the same micado configuration and tick (sensors, controller, 4 plant
@@ -36,7 +40,8 @@ import sys
 import tempfile
 import time
 
-TARGET_WALL_S = 300.0  # the issue: 10 000 scenarios x 120 s in <= 5 minutes on the 2-core machine
+TARGET_WALL_S = 150.0  # issue 18: 10 000 scenarios x 120 s in <= 150 s on 2 cores, the specialised tick (was 300)
+TICKS = ("general", "specialised")
 FULL_STEPS = 10_000 * 130_000  # scenario-steps of the full campaign (10 s pre-roll + 120 s, 1 ms ticks)
 NUMPY_PROFILE = "sine-velocity"
 
@@ -56,14 +61,14 @@ def configure_xla(devices: int) -> str:
     return runtime.apply(devices)[1]
 
 
-def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int | None, seed: int):
+def campaign_spec(n: int, exposure: float, pre_roll: float, lanes: int | None, seed: int, tick: str = "specialised"):
     import dataclasses
 
     from jaxsim.campaign import load_spec
     from jaxsim.campaign.spec import check_spec
 
     base = load_spec()  # the default sky sweep; lanes None: its lanes (automatic: from n and the devices)
-    spec = dataclasses.replace(base, name="campaign-bench", n=n, seed=seed, exposure=exposure, pre_roll=pre_roll,
+    spec = dataclasses.replace(base, name="campaign-bench", n=n, seed=seed, exposure=exposure, pre_roll=pre_roll, tick=tick,
                                lanes=min(lanes, n) if lanes else base.lanes, source="benchmarks/campaign_bench.py")
     return check_spec(spec, "benchmarks/campaign_bench.py")
 
@@ -153,35 +158,50 @@ def gpu_notes() -> list[str]:
     ]
 
 
-def format_report(r: dict) -> str:
-    c, npy = r["campaign"], r["numpy"]
-    lines = [
-        f"campaign-bench: {c['n_scenarios']} scenarios x ({r['pre_roll_s']:g} s pre-roll + {r['exposure_s']:g} s "
-        f"exposure) on micado, default sky sweep, {r['lanes']} lanes, chunks of {c['chunks']['size']}",
-        f"  {r['xla']}",
-        f"  devices: {', '.join(c['devices'])}",
-        f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} % "
-        f"of the scenarios, {100 * (c['pass_probability_sky'] or 0):.1f} % over the sky (strata weighted)",
-        f"  wall {c['wall_s']:.1f} s, compilation included ("
+def _campaign_lines(c: dict, tick: str) -> list[str]:
+    return [
+        f"  {tick} tick: wall {c['wall_s']:.1f} s, compilation included ("
         + (f"about {c['compile_s']:.1f} s of it: the first chunk's {c['first_chunk_s']:.1f} s less its share at the "
            "steady rate)" if c["compile_s"] >= 1.0 else
            f"the first chunk took {c['first_chunk_s']:.1f} s, no longer than the others: the load changed during the "
            "run, compilation (~10 s) is not separable)"),
-        f"  {c['scenario_steps']:.4g} scenario-steps / wall -> {c['scenario_steps_per_s']:.3g} scenario-steps/s; "
+        f"    {c['scenario_steps']:.4g} scenario-steps / wall -> {c['scenario_steps_per_s']:.3g} scenario-steps/s; "
         f"steady (no compilation, {c['steady_from']}): {c['steady_steps_per_s']:.3g} scenario-steps/s",
+    ]
+
+
+def format_report(r: dict) -> str:
+    c, npy = r["campaign"], r["numpy"]
+    runs = r.get("runs") or {"specialised": c}
+    lines = [
+        f"campaign-bench: {c['n_scenarios']} scenarios x ({r['pre_roll_s']:g} s pre-roll + {r['exposure_s']:g} s "
+        f"exposure) on micado, default sky sweep, {r['lanes']} lanes, chunks of {c['chunks']['size']}",
+        f"  {r['xla']}",
+        f"  machine: {r.get('cpu', '?')}; devices: {', '.join(c['devices'])}",
+        f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} % "
+        f"of the scenarios, {100 * (c['pass_probability_sky'] or 0):.1f} % over the sky (strata weighted)",
+    ]
+    for tick, run in runs.items():
+        lines += _campaign_lines(run, tick)
+    if set(runs) == set(TICKS):
+        g, sp = runs["general"], runs["specialised"]
+        lines.append(f"  specialised / general: {g['wall_s'] / sp['wall_s']:.2f}x faster (wall), "
+                     f"{sp['steady_steps_per_s'] / g['steady_steps_per_s']:.2f}x (steady)")
+    lines += [
         f"numpy vectorised step (same run): {npy['scenario_steps_per_s']:.3g} scenario-steps/s "
         f"({npy['batch']} scenarios x {npy['ticks']} ticks in {npy['best_s']:.2f} s, best of 2; {npy['model']}, "
         f"{npy['profile']} profile: a cheaper tick than the campaign's)",
         f"  scaled to this campaign: {r['numpy_projected_s']:.4g} s ({r['numpy_projected_s'] / 3600:.2f} h); "
-        f"JAX / numpy = {r['ratio']:.1f}x (wall, compilation included), {r['ratio_steady']:.1f}x (steady)",
+        f"JAX ({r['ticks'][-1]}) / numpy = {r['ratio']:.1f}x (wall, compilation included), {r['ratio_steady']:.1f}x (steady)",
         f"load average: {r['load_before']} before, {r['load_after']} after ({os.cpu_count()} CPUs; shared machine)",
     ]
     if r["full_size"]:
         verdict = "MET" if c["wall_s"] <= TARGET_WALL_S else "MISSED"
-        lines.append(f"target: 10 000 scenarios x 120 s in <= {TARGET_WALL_S:.0f} s wall: {c['wall_s']:.0f} s -> {verdict}")
+        lines.append(f"target: 10 000 scenarios x 120 s in <= {TARGET_WALL_S:.0f} s wall ({r['ticks'][-1]} tick): "
+                     f"{c['wall_s']:.0f} s -> {verdict}")
     else:
-        lines.append(f"target (10 000 x 130 s in <= {TARGET_WALL_S:.0f} s): not run at full size; compilation + "
-                     f"the full campaign's steps at the steady rate: ~{r['projected_full_s']:.0f} s")
+        lines.append(f"target (10 000 x 130 s in <= {TARGET_WALL_S:.0f} s, {r['ticks'][-1]} tick): not run at full "
+                     f"size; compilation + the full campaign's steps at the steady rate: ~{r['projected_full_s']:.0f} s")
     lines.append("GPU:")
     lines += [f"  - {g}" for g in gpu_notes()]
     return "\n".join(lines)
@@ -200,23 +220,37 @@ def main(argv=None) -> int:
     p.add_argument("--devices", type=int, default=os.cpu_count() or 1, help="CPU host devices (default: CPU count)")
     p.add_argument("--numpy-batch", type=int, default=256, help="scenarios of the numpy run (default 256)")
     p.add_argument("--numpy-ticks", type=int, default=300, help="ticks of the numpy run (default 300)")
-    p.add_argument("--out", help="campaign directory (default: a temporary one, removed)")
+    p.add_argument("--ticks", default=",".join(TICKS), metavar="T1,T2",
+                   help="the ticks to time, in this order, among general (every parameter a run-time argument) and "
+                        "specialised (the shared parameters compiled in, the campaign's default); default both; "
+                        "the last one is judged against the target")
+    p.add_argument("--out", help="campaign directory (default: a temporary one, removed; with two ticks, one "
+                                 "subdirectory each)")
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if args.n < 1 or args.exposure <= 0 or args.pre_roll < 0 or args.numpy_batch < 1 or args.numpy_ticks < 1:
         p.error("--n, --exposure, --numpy-batch and --numpy-ticks must be positive, --pre-roll >= 0")
+    ticks = [t.strip() for t in args.ticks.split(",") if t.strip()]
+    if not ticks or set(ticks) - set(TICKS) or len(set(ticks)) != len(ticks):
+        p.error(f"--ticks: give one or both of {', '.join(TICKS)}, each once (got {args.ticks!r})")
 
     load_before = _load()
     xla = configure_xla(args.devices)
-    spec = campaign_spec(args.n, args.exposure, args.pre_roll, args.lanes, args.seed)
+    from jaxsim.bench import cpu_line, machine_info
+
+    runs = {}
     with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp:
-        out = args.out or os.path.join(tmp, "campaign")
-        campaign = time_campaign(spec, out, args.quiet)
+        for tick in ticks:
+            spec = campaign_spec(args.n, args.exposure, args.pre_roll, args.lanes, args.seed, tick)
+            out = os.path.join(args.out or tmp, tick) if len(ticks) > 1 or not args.out else args.out
+            runs[tick] = time_campaign(spec, out, args.quiet)
+    campaign = runs[ticks[-1]]
     numpy = time_numpy(args.numpy_batch, args.numpy_ticks)
     report = {
         "n": args.n, "exposure_s": args.exposure, "pre_roll_s": args.pre_roll, "lanes": campaign["chunks"]["lanes"], "xla": xla,
-        "campaign": campaign, "numpy": numpy,
+        "cpu": cpu_line(machine_info()), "ticks": ticks,
+        "campaign": campaign, "runs": runs, "numpy": numpy,
         "numpy_projected_s": campaign["scenario_steps"] / numpy["scenario_steps_per_s"],
         "ratio": campaign["scenario_steps_per_s"] / numpy["scenario_steps_per_s"],
         "ratio_steady": campaign["steady_steps_per_s"] / numpy["scenario_steps_per_s"],

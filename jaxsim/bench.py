@@ -9,6 +9,8 @@ test stand: sensors, controller and `substeps` plant substeps). `run_bench` time
                         where each share has >= MIN_PER_DEVICE scenarios), else in this process,
                         sharded over its host devices (XLA_FLAGS from jaxsim.runtime, set
                         before JAX starts its backend: `derot bench --devices`);
+- ``jax-specialised``:  the same with the batch's shared parameters compiled in (every parameter:
+                        only the profiles differ; `jaxsim.specialise`);
 - ``numpy-vectorised``: `jaxsim.numpy_reference.run_vectorised` (batch axis first);
 - ``numpy-loop``:       `jaxsim.numpy_reference.run_loop`, one scenario after the other
                         in Python floats (float64 only),
@@ -41,8 +43,12 @@ from .bench_jax import MIN_PER_DEVICE, PROFILE, JaxRunner, bench_model, scenario
 
 BATCHES = (1, 100, 1000, 10_000)
 DTYPES = ("float64", "float32")
-IMPLS = ("jax", "numpy-vectorised", "numpy-loop")
-TARGET_RATE = 3e7  # scenario-steps/s at batch 10 000, float64 (the issue)
+IMPLS = ("jax", "jax-specialised", "numpy-vectorised", "numpy-loop")
+JAX_IMPLS = ("jax", "jax-specialised")
+# The specialised tick's target (issue 18): ns per scenario-step and core at batch 10 000, float64, on one Zen 3
+# core (AVX2, FMA); the general tick measured 244 there, a hand-compiled kernel of the same arithmetic 198 (strict)
+# and 145 (with FMA), the floor of that arithmetic ~75-100 (docs/model.md, "Performance").
+TARGET_NS_PER_STEP = 150.0
 TARGET_SPEEDUP = 10.0  # JAX over the vectorised numpy step, same run
 # XLA_FLAGS (host devices, CPU code generation): jaxsim.runtime.xla_flags.
 
@@ -57,24 +63,26 @@ class Timed:
         self.close = close or (lambda: None)  # releases what `run` holds (worker processes)
 
 
-def prepare_jax(model, params, batch: int, n_ticks: int, dtype: str, workers: int = 1) -> Timed:
+def prepare_jax(model, params, batch: int, n_ticks: int, dtype: str, workers: int = 1,
+                specialised: bool = False) -> Timed:
     """On the CPU, in up to `workers` pinned processes, one per core (bench_workers; they build the
     same `bench_model(model.noise)`), when each gets at least MIN_PER_DEVICE scenarios; else in this
-    process (sharded over its host devices)."""
+    process (sharded over its host devices). `specialised`: the tick with the shared parameters compiled in."""
+    impl = "jax-specialised" if specialised else "jax"
     import jax
 
     from .bench_workers import WorkerPool, available_cores
 
     cores = available_cores()[:workers] if jax.default_backend() == "cpu" else []
     if len(cores) > 1 and batch // len(cores) >= MIN_PER_DEVICE:
-        pool = WorkerPool(batch, n_ticks, dtype, cores, noise=model.noise)
-        return Timed("jax", dtype, batch, n_ticks, pool.run, devices=1, workers=len(cores),
+        pool = WorkerPool(batch, n_ticks, dtype, cores, noise=model.noise, specialised=specialised)
+        return Timed(impl, dtype, batch, n_ticks, pool.run, devices=1, workers=len(cores),
                      compile_s=pool.compile_s, first_call_s=pool.first_call_s, close=pool.close)
-    runner = JaxRunner(model, params, batch, n_ticks, dtype)
+    runner = JaxRunner(model, params, batch, n_ticks, dtype, specialised=specialised)
     t0 = time.perf_counter()
     runner()  # warm-up: first execution allocates
     first = time.perf_counter() - t0
-    return Timed("jax", dtype, batch, n_ticks, lambda: bool(np.all(np.asarray(runner().finite))),
+    return Timed(impl, dtype, batch, n_ticks, lambda: bool(np.all(np.asarray(runner().finite))),
                  devices=runner.devices, workers=1, compile_s=runner.compile_s, first_call_s=first)
 
 
@@ -230,8 +238,9 @@ def run_bench(batches=BATCHES, ticks: int = 500, repeat: int = 5, dtypes=DTYPES,
                 for impl in impls:
                     if impl == "numpy-loop" and dtype != "float64":
                         continue  # Python floats are float64
-                    if impl == "jax":
-                        timed.append(prepare_jax(model, params, batch, ticks, dtype, workers))
+                    if impl in JAX_IMPLS:
+                        timed.append(prepare_jax(model, params, batch, ticks, dtype, workers,
+                                                 specialised=impl == "jax-specialised"))
                     elif impl == "numpy-vectorised":
                         timed.append(prepare_numpy_vectorised(model, params, batch, ticks, dtype, seconds))
                     else:
@@ -243,7 +252,8 @@ def run_bench(batches=BATCHES, ticks: int = 500, repeat: int = 5, dtypes=DTYPES,
                     t.close()
             for r in rows:
                 results.append(r)
-                extra = f", compile {r['compile_s']:.2f} s, {_parallel(r, short=False)}" if r["impl"] == "jax" else ""
+                extra = (f", compile {r['compile_s']:.2f} s, {_parallel(r, short=False)}, "
+                         f"{ns_per_step_and_core(r):.0f} ns per step and core" if r["impl"] in JAX_IMPLS else "")
                 log(f"  {r['impl']:17s} {dtype}  batch {batch:6d}: {r['scenario_steps_per_s']:.3g} steps/s "
                     f"({r['ticks']} ticks{extra})")
             log(f"  ({len(timed)} implementation(s) x {repeat} interleaved repeats: {time.perf_counter() - t0:.1f} s)")
@@ -269,6 +279,12 @@ def _parallel(r: dict, short: bool = True) -> str:
     return f"{r['devices']}d" if short else f"{r['devices']} device(s)"
 
 
+def ns_per_step_and_core(r: dict) -> float:
+    """A JAX result's time per scenario-step on one core, ns: its rate shared over the cores it ran on (its
+    pinned worker processes, or its host devices)."""
+    return 1e9 * max(r.get("workers", 1), r.get("devices", 1)) / r["scenario_steps_per_s"]
+
+
 def _rate(results, impl, dtype, batch):
     for r in results:
         if (r["impl"], r["dtype"], r["batch"]) == (impl, dtype, batch):
@@ -276,12 +292,24 @@ def _rate(results, impl, dtype, batch):
     return None
 
 
+def _row(results, impl, dtype, batch):
+    return next((r for r in results if (r["impl"], r["dtype"], r["batch"]) == (impl, dtype, batch)), None)
+
+
 def targets(results) -> dict:
+    """The issue's targets at batch 10 000, float64: the specialised tick's ns per scenario-step and core
+    (TARGET_NS_PER_STEP, for a Zen 3 core: judge it on one), and JAX over the vectorised numpy step."""
     jax64 = _rate(results, "jax", "float64", 10_000)
+    spec = _row(results, "jax-specialised", "float64", 10_000)
     np64 = _rate(results, "numpy-vectorised", "float64", 10_000)
-    out = {"rate_target": TARGET_RATE, "speedup_target": TARGET_SPEEDUP,
-           "jax_float64_batch_10000": jax64, "speedup_vs_numpy_vectorised": jax64 / np64 if jax64 and np64 else None}
-    out["rate_met"] = None if jax64 is None else jax64 >= TARGET_RATE
+    ns = None if spec is None else ns_per_step_and_core(spec)
+    general = _row(results, "jax", "float64", 10_000)
+    out = {"ns_per_step_target": TARGET_NS_PER_STEP, "speedup_target": TARGET_SPEEDUP,
+           "jax_float64_batch_10000": jax64,
+           "specialised_ns_per_step_and_core": ns,
+           "general_ns_per_step_and_core": None if general is None else ns_per_step_and_core(general),
+           "speedup_vs_numpy_vectorised": jax64 / np64 if jax64 and np64 else None}
+    out["ns_per_step_met"] = None if ns is None else ns <= TARGET_NS_PER_STEP
     out["speedup_met"] = None if out["speedup_vs_numpy_vectorised"] is None else \
         out["speedup_vs_numpy_vectorised"] >= TARGET_SPEEDUP
     return out
@@ -297,28 +325,34 @@ def format_report(report: dict) -> str:
              f"numpy {m['numpy']}; load average {_load(m.get('load_average_start'))} -> "
              f"{_load(m.get('load_average_end'))} (shared machine: rates are noisy)",
              "",
-             f"{'dtype':8s} {'batch':>6s}  {'jax':>10s} {'numpy-vec':>10s} {'numpy-loop':>10s}  "
-             f"{'jax/vec':>8s}  {'compile':>8s} {'par':>3s}",
+             f"{'dtype':8s} {'batch':>6s}  {'jax':>10s} {'jax-spec':>10s} {'numpy-vec':>10s} {'numpy-loop':>10s}  "
+             f"{'jax/vec':>8s} {'spec/jax':>8s}  {'compile':>8s} {'par':>3s}",
              ]
     dtypes = list(dict.fromkeys(r["dtype"] for r in res))
     batches = list(dict.fromkeys(r["batch"] for r in res))
     for dtype in dtypes:
         for batch in batches:
-            j, v, lp = (_rate(res, i, dtype, batch) for i in IMPLS)
-            jr = next((r for r in res if (r["impl"], r["dtype"], r["batch"]) == ("jax", dtype, batch)), None)
-            if j is None and v is None and lp is None:
+            j, js, v, lp = (_rate(res, i, dtype, batch) for i in IMPLS)
+            jr = _row(res, "jax", dtype, batch) or _row(res, "jax-specialised", dtype, batch)
+            if j is None and js is None and v is None and lp is None:
                 continue
             ratio = f"{j / v:.1f}x" if j and v else "-"
+            gain = f"{js / j:.2f}x" if j and js else "-"
             compile_s = f"{jr['compile_s']:.2f} s" if jr else "-"
             devices = _parallel(jr) if jr else "-"
-            lines.append(f"{dtype:8s} {batch:6d}  {_f(j):>10s} {_f(v):>10s} {_f(lp):>10s}  "
-                         f"{ratio:>8s}  {compile_s:>8s} {devices:>3s}")
-    lines.append("(scenario-steps per second, best of the interleaved repeats; compile: JAX jit compile time; "
+            lines.append(f"{dtype:8s} {batch:6d}  {_f(j):>10s} {_f(js):>10s} {_f(v):>10s} {_f(lp):>10s}  "
+                         f"{ratio:>8s} {gain:>8s}  {compile_s:>8s} {devices:>3s}")
+    lines.append("(scenario-steps per second, best of the interleaved repeats; jax-spec: the tick with the shared "
+                 "parameters compiled in, spec/jax its gain; compile: JAX jit compile time; "
                  "par: JAX in N pinned worker processes (Np) or on N host devices of one process (Nd))")
     t = report["targets"]
-    if t["jax_float64_batch_10000"] is not None:
-        lines.append(f"target: >= {TARGET_RATE:.0e} steps/s at batch 10000 float64: "
-                     f"{_f(t['jax_float64_batch_10000'])} -> {'met' if t['rate_met'] else 'MISSED'}")
+    if t["specialised_ns_per_step_and_core"] is not None:
+        general = t["general_ns_per_step_and_core"]
+        lines.append(f"target: specialised tick <= {TARGET_NS_PER_STEP:.0f} ns per scenario-step and core at batch "
+                     f"10000 float64 (on a Zen 3 core; this CPU: {m['cpu']}): "
+                     f"{t['specialised_ns_per_step_and_core']:.0f} ns"
+                     + (f" (general tick {general:.0f} ns)" if general else "")
+                     + f" -> {'met' if t['ns_per_step_met'] else 'MISSED'}")
     if t["speedup_vs_numpy_vectorised"] is not None:
         lines.append(f"target: >= {TARGET_SPEEDUP:.0f}x the vectorised numpy step (same run): "
                      f"{t['speedup_vs_numpy_vectorised']:.1f}x -> {'met' if t['speedup_met'] else 'MISSED'}")

@@ -30,10 +30,11 @@ def scenario_profiles(batch: int) -> dict:
 
 
 class JaxRunner:
-    """`simulate(record=False)` for a batch, vmapped, jitted and sharded over the host devices."""
+    """`simulate(record=False)` for a batch, vmapped, jitted and sharded over the host devices; `specialised`:
+    the tick with the batch's shared parameters compiled in (jaxsim.specialise)."""
 
     def __init__(self, model, params, batch: int, n_ticks: int, dtype: str, seed: int = 0,
-                 part: tuple[int, int] | None = None):
+                 part: tuple[int, int] | None = None, specialised: bool = False):
         import jax
         import jax.numpy as jnp
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -44,6 +45,10 @@ class JaxRunner:
         self.batch, self.n_ticks, self.dtype = batch, n_ticks, dtype
         jdt = jnp.dtype(dtype)
         self.params = cast_params(params, jdt)
+        if specialised:  # every parameter is shared by the batch (only the profiles differ): all compiled in
+            from .specialise import specialise
+
+            model = specialise(model, self.params)
         # `part` = (start, stop): only these scenarios of the batch (a worker's share, bench_workers),
         # with the profiles and keys they have in the whole batch.
         lo, hi = part if part is not None else (0, batch)

@@ -60,7 +60,8 @@ def _worker(conn, spec: dict) -> None:
 
         enable_x64()  # float64 available, as in the parent (derot's policy, jaxsim.runtime)
         model, params = bench_model(noise=spec["noise"])
-        runner = JaxRunner(model, params, spec["batch"], spec["ticks"], spec["dtype"], part=spec["part"])
+        runner = JaxRunner(model, params, spec["batch"], spec["ticks"], spec["dtype"], part=spec["part"],
+                           specialised=spec["specialised"])
         t0 = time.perf_counter()
         runner()  # warm-up: the first execution allocates
         cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
@@ -80,7 +81,8 @@ class WorkerPool:
     Use as a context manager (the workers are stopped on exit); `run()` advances all scenarios by
     `ticks` periods from rest and returns whether all stayed finite."""
 
-    def __init__(self, batch: int, ticks: int, dtype: str, cores: list[int], noise: bool = True):
+    def __init__(self, batch: int, ticks: int, dtype: str, cores: list[int], noise: bool = True,
+                 specialised: bool = False):
         n = len(cores)
         if not 1 <= n <= batch:
             raise ValueError(f"{n} workers for a batch of {batch}: need 1 <= workers <= batch")
@@ -92,7 +94,7 @@ class WorkerPool:
         os.environ["XLA_FLAGS"] = worker_flags()
         try:
             for i, core in enumerate(cores):
-                spec = {"batch": batch, "ticks": ticks, "dtype": dtype, "noise": noise,
+                spec = {"batch": batch, "ticks": ticks, "dtype": dtype, "noise": noise, "specialised": specialised,
                         "part": (bounds[i], bounds[i + 1])}
                 parent, child = ctx.Pipe()
                 if pin:

@@ -21,8 +21,13 @@ def test_campaign_bench_main_runs_small(tmp_path, capsys):
                        "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "scenario-steps/s" in text and "numpy vectorised step" in text and "load average" in text
+    assert "general tick" in text and "specialised tick" in text and "specialised / general" in text
     report = json.loads(out.read_text(encoding="utf-8"))
     c = report["campaign"]
+    assert report["ticks"] == ["general", "specialised"] and set(report["runs"]) == {"general", "specialised"}
+    # The same scenarios either way: the verdicts agree (the figures to the rounding the loop amplifies).
+    g = report["runs"]["general"]
+    assert g["n_simulated"] == c["n_simulated"] and g["pass_fraction"] == c["pass_fraction"]
     assert c["n_scenarios"] == 8 and c["scenario_steps"] == c["n_simulated"] * 11_000
     assert c["wall_s"] > 0 and c["scenario_steps_per_s"] > 0 and report["numpy"]["scenario_steps_per_s"] > 0
     assert report["ratio"] > 0 and not report["full_size"]

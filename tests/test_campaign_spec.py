@@ -56,6 +56,7 @@ def test_shipped_campaigns_parse_and_plan(name):
     ('sampling = "latin"', "sampling must be one of sobol, grid"),
     ('on_zenith = "maybe"', "on_zenith must be one of skip, simulate"),
     ('compensation = "magic"', "compensation must be one of none, lugre"),
+    ('tick = "fast"', "tick must be one of specialised, general"),
     ("zenith_limit = 95.0", "zenith_limit must lie in [0, 90)"),
     ("max_zenith_distance = 1.0", "max_zenith_distance must lie in (zenith_limit, 90]"),
     ("noise = 1", "noise must be true or false"),

@@ -18,19 +18,19 @@ def test_bench_json_report(capsys):
     seen = {(r["impl"], r["dtype"], r["batch"]) for r in rows}
     for batch in (1, 2):
         for dtype in ("float64", "float32"):
-            assert ("jax", dtype, batch) in seen and ("numpy-vectorised", dtype, batch) in seen
+            assert {("jax", dtype, batch), ("jax-specialised", dtype, batch), ("numpy-vectorised", dtype, batch)} <= seen
         assert ("numpy-loop", "float64", batch) in seen
     assert ("numpy-loop", "float32", 1) not in seen  # Python floats are float64
     for r in rows:
         assert r["scenario_steps_per_s"] > 0 and r["finite"]
-        if r["impl"] == "jax":
+        if r["impl"] in ("jax", "jax-specialised"):
             assert r["compile_s"] > 0 and r["devices"] >= 1
     assert report["machine"]["cores"] >= 1 and "xla_flags" in report["machine"]
     err = report["float32_error"]
     assert 0 <= err["max_abs_rms_difference_arcsec"] < 0.01  # float32 keeps arcsec-level errors (error state)
     assert report["targets"]["jax_float64_batch_10000"] is None  # not run at 10 000 here
     text = format_report(report)
-    assert "float32 vs float64" in text and "numpy-loop" in text
+    assert "float32 vs float64" in text and "numpy-loop" in text and "jax-spec" in text
     assert cpu_line(report["machine"]) in text  # the CPU and its vector extensions beside the figures
 
 
@@ -67,10 +67,18 @@ def test_the_cpu_is_described_with_its_vector_extensions():
 
 
 def test_targets_are_judged_at_batch_10000():
-    rows = [{"impl": "jax", "dtype": "float64", "batch": 10_000, "scenario_steps_per_s": 4e7},
-            {"impl": "numpy-vectorised", "dtype": "float64", "batch": 10_000, "scenario_steps_per_s": 2e6}]
+    # 2 pinned workers at 1e7 steps/s together: 200 ns per step and core; specialised at 2e7: 100 ns.
+    rows = [{"impl": "jax", "dtype": "float64", "batch": 10_000, "scenario_steps_per_s": 1e7, "workers": 2,
+             "devices": 1},
+            {"impl": "jax-specialised", "dtype": "float64", "batch": 10_000, "scenario_steps_per_s": 2e7,
+             "workers": 2, "devices": 1},
+            {"impl": "numpy-vectorised", "dtype": "float64", "batch": 10_000, "scenario_steps_per_s": 5e5}]
     t = targets(rows)
-    assert t["rate_met"] and t["speedup_met"] and t["speedup_vs_numpy_vectorised"] == pytest.approx(20.0)
+    assert t["general_ns_per_step_and_core"] == pytest.approx(200.0)
+    assert t["specialised_ns_per_step_and_core"] == pytest.approx(100.0) and t["ns_per_step_met"]
+    assert t["speedup_met"] and t["speedup_vs_numpy_vectorised"] == pytest.approx(20.0)
+    rows[1]["scenario_steps_per_s"] = 1.25e7  # 160 ns per step and core: above the 150 ns target
+    assert targets(rows)["ns_per_step_met"] is False
 
 
 @pytest.mark.parametrize("bad", [["--batches", "0"], ["--batches", "a,b"], ["--ticks", "-3"]])

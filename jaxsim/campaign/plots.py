@@ -578,6 +578,7 @@ def worst_traces(ds, spec, k: int = DEFAULT_TRACES, scenarios=None) -> list[dict
     (campaign_rms, campaign_ptv)}."""
     from .. import ARCSEC
     from .results import worst_scenarios
+    from .runner import campaign_model
     from .scenarios import make_plan, profile_constants, scenario_inputs
 
     if scenarios is None:
@@ -589,7 +590,8 @@ def worst_traces(ds, spec, k: int = DEFAULT_TRACES, scenarios=None) -> list[dict
     ids = np.asarray(scenarios, np.int64)
     varying, pp_var, keys = scenario_inputs(plan, ids)
     n_ticks = plan.n_pre + plan.n_exp
-    enc, ins, tau = _trace_fn()(plan.model, plan.params, varying, profile_constants(spec), pp_var, keys, n_ticks)
+    model = campaign_model(plan, varying)  # the campaign's own tick
+    enc, ins, tau = _trace_fn()(model, plan.params, varying, profile_constants(spec), pp_var, keys, n_ticks)
     enc, ins, tau = (np.asarray(a) for a in (enc, ins, tau))
     t = (np.arange(n_ticks) - plan.n_pre) * plan.model.dt
     row = {int(s): i for i, s in enumerate(ds["scenario"].values)}

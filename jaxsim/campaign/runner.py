@@ -274,7 +274,7 @@ def simulate_inputs(plan, inputs, progress=None, lanes_done=None):
     from ..simulate import NOISE_CHUNK
 
     fns = _jitted()
-    model = plan.model
+    model = campaign_model(plan, inputs[0][0][0]) if inputs else plan.model
     total_ticks = plan.n_pre + plan.n_exp
     state = []
     for (varying, pp_var, keys), device in inputs:
@@ -294,6 +294,16 @@ def simulate_inputs(plan, inputs, progress=None, lanes_done=None):
             jax.block_until_ready([st[2] for st in state])
             progress(sum(lanes_done or [0.0]) * n_ticks / total_ticks)
     return [(st[2].summary, st[0]) for st in state]
+
+
+def campaign_model(plan, varying):
+    """The model the campaign's lanes run: with spec.tick "specialised", every parameter but the per-lane
+    `varying` leaves compiled in (jaxsim.specialise); "general", the plan's model as it is."""
+    if plan.spec.tick != "specialised":
+        return plan.model
+    from ..specialise import specialise
+
+    return specialise(plan.model, plan.params, varying=varying)
 
 
 def summary_metrics(s, torque_max: float) -> dict[str, np.ndarray]:

@@ -13,6 +13,7 @@ A campaign file (every key optional; an empty file is the default sky sweep)::
     on_zenith = "skip"           # skip: flag without simulating | simulate: simulate and flag
     max_zenith_distance = 70.0   # deg; a track lower in the sky is flagged and not simulated
     compensation = "none"        # none | lugre
+    tick = "specialised"         # specialised: the parameters the scenarios share compiled in | general
     noise = true                 # sensor noise
     refraction = false           # the preset track follows the apparent (refracted) altitude
     lanes = 0                    # scenarios per compiled call (part of the results' bits); 0: from n and the devices
@@ -266,6 +267,10 @@ DEFAULT_DESCRIPTION = ("the default sky sweep: the observable sky x friction (1-
 
 SAMPLINGS = ("sobol", "grid", "stratified")
 ON_ZENITH = ("skip", "simulate")
+# specialised: the parameters every scenario shares compiled into the tick as constants (jaxsim.specialise; the
+# same results to rounding, a different program, so part of the results' bits); general: every parameter a
+# run-time argument.
+TICKS = ("specialised", "general")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -331,6 +336,7 @@ class CampaignSpec:
     on_zenith: str = "skip"
     max_zenith_distance: float = 70.0  # deg
     compensation: str = "none"
+    tick: str = "specialised"  # TICKS
     noise: bool = True
     refraction: bool = False
     lanes: int = 0  # 0: automatic (layout.auto_lanes: from n and the devices), resolved before the run and recorded
@@ -562,6 +568,7 @@ def parse_spec(data: dict, origin: str = "campaign", base_dir: Path | None = Non
     from ..model import COMPENSATIONS  # here: the module imports no JAX (a command's --help reads its defaults)
 
     kw["compensation"] = _choice(origin, "compensation", data.get("compensation", d.compensation), COMPENSATIONS)
+    kw["tick"] = _choice(origin, "tick", data.get("tick", d.tick), TICKS)
     for key in ("n", "seed", "draws", "lanes", "chunk_size", "pool", "margin_worst", "margin_regular"):
         if key in data:
             kw[key] = _number(origin, key, data[key], integer=True)

@@ -73,8 +73,10 @@ def add_arguments(p):
                    help="target duration of one timed numpy run, s (sets its tick count); default 1")
     p.add_argument("--dtypes", default="float64,float32", metavar="D1,D2",
                    help="comma-separated float dtypes among float64, float32; default both")
-    p.add_argument("--impls", default="jax,numpy-vectorised,numpy-loop", metavar="I1,I2",
-                   help="comma-separated implementations among jax, numpy-vectorised, numpy-loop; default all")
+    p.add_argument("--impls", default="jax,jax-specialised,numpy-vectorised,numpy-loop", metavar="I1,I2",
+                   help="comma-separated implementations among jax (the general tick: every parameter a run-time "
+                        "argument), jax-specialised (the batch's shared parameters compiled in as constants, "
+                        "jaxsim.specialise), numpy-vectorised, numpy-loop; default all")
     p.add_argument("--no-noise", action="store_true",
                    help="benchmark the model without sensor noise (default: noise on, as shipped)")
     p.add_argument("--error-batch", type=int, default=1000,

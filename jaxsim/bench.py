@@ -9,8 +9,8 @@ test stand: sensors, controller and `substeps` plant substeps). `run_bench` time
                         where each share has >= MIN_PER_DEVICE scenarios), else in this process,
                         sharded over its host devices (XLA_FLAGS from jaxsim.runtime, set
                         before JAX starts its backend: `derot bench --devices`);
-- ``jax-specialised``:  the same with the batch's shared parameters compiled in (every parameter:
-                        only the profiles differ; `jaxsim.specialise`);
+- ``jax-specialised``:  the same with the shared parameters that pay compiled in (`jaxsim.specialise`'s
+                        default, PAYING: the Stribeck exponents; only the profiles differ);
 - ``numpy-vectorised``: `jaxsim.numpy_reference.run_vectorised` (batch axis first);
 - ``numpy-loop``:       `jaxsim.numpy_reference.run_loop`, one scenario after the other
                         in Python floats (float64 only),

@@ -45,7 +45,7 @@ class JaxRunner:
         self.batch, self.n_ticks, self.dtype = batch, n_ticks, dtype
         jdt = jnp.dtype(dtype)
         self.params = cast_params(params, jdt)
-        if specialised:  # every parameter is shared by the batch (only the profiles differ): all compiled in
+        if specialised:  # only the profiles differ: the shared leaves that pay (specialise's PAYING) compiled in
             from .specialise import specialise
 
             model = specialise(model, self.params)

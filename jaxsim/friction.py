@@ -30,13 +30,15 @@ def _safe_abs_pow(x, exponent):
     pow and the float64 log as scalar libm calls per element, where exp is vectorised, and a
     lax.cond on exponent == 1 inside the time loop costs more than it saves (XLA runs each cond
     as a separate, unfused computation, with a fixed cost per call; figures: docs/model.md).
-    Relative rounding ~1e-16 against pow. An exponent known while tracing (compiled in,
-    jaxsim.specialise) of 1 or 2 is |x| or x^2 itself, without the log and exp."""
+    Relative rounding ~1e-16 against pow. An exponent known while tracing (compiled in by
+    jaxsim.specialise, or a value a caller's jit closes over) of 1 or 2 is |x| or x^2 itself, without
+    the log and exp; |x| through the same select at 0, so that its gradient there is 0 as the general
+    form's (jnp.abs's is 1)."""
     known = None if isinstance(exponent, jax.core.Tracer) else np.asarray(exponent)
-    if known is not None and known.ndim == 0 and float(known) in (1.0, 2.0):
-        return jnp.abs(x) if float(known) == 1.0 else jnp.square(x)
     ax = jnp.abs(x)
     positive = ax > 0
+    if known is not None and known.ndim == 0 and float(known) in (1.0, 2.0):
+        return jnp.where(positive, ax, 0.0) if float(known) == 1.0 else jnp.square(x)
     return jnp.where(positive, jnp.exp(exponent * log_positive(jnp.where(positive, ax, 1.0))), 0.0)
 
 

@@ -15,9 +15,12 @@ Which leaves: by default `PAYING`, those measured to make the tick faster (docs/
 in, 4-7 % more, and the products with its zeros written out at trace time no less, so they are
 not); `only=None` compiles in every shared leaf. Per-scenario parameters (`varying`: a nested dict
 of leaves, as `params.merge` takes, or paths) stay leaves, and gradients flow through them. A road
-that changes a compiled-in leaf between calls compiles once per value; one that differentiates
-with respect to it gets no gradient there: a model without constants is the general tick, traced
-in every parameter.
+that changes a compiled-in leaf between calls compiles once per value, and a run-time value given
+for a compiled-in leaf is not read (the constant wins); one that differentiates with respect to it
+gets no gradient there. A model without constants is the general tick wherever its parameters
+reach the jit as arguments (run_ticks, the campaign, the bench: traced in every parameter); a
+caller's jit that closes over concrete parameters gets the Stribeck shortcut too, the same numbers
+to rounding.
 
 Results: the same arithmetic with constants folded, so the same to rounding (1e-11 relative on a
 run with ideal sensors, tests/test_specialise.py). With a quantised encoder, the closed loop turns
@@ -46,7 +49,8 @@ def _leaves(tree, prefix=()):
         yield prefix, tree
 
 
-def _paths(varying) -> set[tuple]:
+def leaf_paths(varying) -> set[tuple]:
+    """The leaf paths of a nested dict of leaves (or of a list of paths, dotted or tuples)."""
     if varying is None:
         return set()
     if isinstance(varying, Mapping):
@@ -65,8 +69,8 @@ def specialise(model, params, varying=None, only=PAYING):
     ("friction", "coulomb") or "friction.coulomb"). `params`: the tree the batch shares (unbatched);
     a leaf with more than one axis is left as it is."""
     params = as_params(params)
-    skip = _paths(varying)
-    wanted = None if only is None else _paths(only)
+    skip = leaf_paths(varying)
+    wanted = None if only is None else leaf_paths(only)
     constants = []
     for path, value in _leaves(params):
         if path in skip or any(path[:i] in skip for i in range(1, len(path))):
@@ -79,7 +83,8 @@ def specialise(model, params, varying=None, only=PAYING):
             continue
         if arr.dtype.kind != "f" or arr.ndim > 1:
             continue
-        constants.append((path, arr.dtype.str, arr.shape, tuple(float(x) for x in arr.ravel())))
+        # The values as bytes: a NaN leaf equals itself (no recompilation per call) and -0.0 differs from 0.0.
+        constants.append((path, arr.dtype.str, arr.shape, np.ascontiguousarray(arr).tobytes()))
     return model._replace(constants=tuple(constants))
 
 
@@ -87,11 +92,11 @@ def constant_tree(model, dtype=None) -> dict:
     """The model's constants as a nested dict of numpy arrays (`merge`'s form); `dtype`: cast to it (the
     tree's float dtype: a float32 run's constants are float32)."""
     out: dict = {}
-    for path, dt, shape, values in model.constants:
+    for path, dt, shape, data in model.constants:
         node = out
         for key in path[:-1]:
             node = node.setdefault(key, {})
-        node[path[-1]] = np.asarray(values, dtype=dtype or dt).reshape(shape)
+        node[path[-1]] = np.frombuffer(data, dtype=dt).reshape(shape).astype(dtype or dt)
     return out
 
 

@@ -4,6 +4,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "campaign_bench.py"
 
 
@@ -25,9 +27,11 @@ def test_campaign_bench_main_runs_small(tmp_path, capsys):
     report = json.loads(out.read_text(encoding="utf-8"))
     c = report["campaign"]
     assert report["ticks"] == ["general", "specialised"] and set(report["runs"]) == {"general", "specialised"}
-    # The same scenarios either way: the verdicts agree (the figures to the rounding the loop amplifies).
+    # The same scenarios either way; the figures agree to the rounding the quantised loop amplifies (docs/model.md,
+    # "Performance": ~1e-4 of the rms at most).
     g = report["runs"]["general"]
-    assert g["n_simulated"] == c["n_simulated"] and g["pass_fraction"] == c["pass_fraction"]
+    assert g["n_simulated"] == c["n_simulated"]
+    assert g["cryostat_rms_arcsec"]["p50"] == pytest.approx(c["cryostat_rms_arcsec"]["p50"], rel=1e-3)
     assert c["n_scenarios"] == 8 and c["scenario_steps"] == c["n_simulated"] * 11_000
     assert c["wall_s"] > 0 and c["scenario_steps_per_s"] > 0 and report["numpy"]["scenario_steps_per_s"] > 0
     assert report["ratio"] > 0 and not report["full_size"]

@@ -265,3 +265,19 @@ def test_a_smaller_n_scales_the_margin_search_down():
     assert with_overrides(default, n=default.n).margin_regular == default.margin_regular
     big = with_overrides(default, n=2 * default.n)
     assert (big.margin_worst, big.margin_regular) == (default.margin_worst, 2 * default.margin_regular)
+
+
+def test_results_written_before_the_tick_key_keep_their_hash():
+    """A campaign.json without `tick` (written by earlier versions) ran the general tick: it reads back as
+    general, and its hash leaves the key out, so `--resume` accepts the old results; a new spec records
+    the specialised tick, in its hash too."""
+    from jaxsim.campaign.spec import from_dict, spec_hash
+
+    new = load_spec()
+    assert new.tick == "specialised" and new.hash_dict()["tick"] == "specialised"
+    old_manifest = new.to_dict()
+    del old_manifest["tick"]
+    old = from_dict(old_manifest)
+    assert old.tick == "general" and "tick" not in old.hash_dict()
+    assert old.hash_dict() == {k: v for k, v in new.hash_dict().items() if k != "tick"}
+    assert spec_hash(old, "fp") != spec_hash(new, "fp")

@@ -272,9 +272,14 @@ def simulate_inputs(plan, inputs, progress=None, lanes_done=None):
     import jax
 
     from ..simulate import NOISE_CHUNK
+    from ..specialise import leaf_paths
 
     fns = _jitted()
-    model = campaign_model(plan, inputs[0][0][0]) if inputs else plan.model
+    paths = [leaf_paths(varying) for (varying, _, _), _ in inputs]
+    if any(p != paths[0] for p in paths):  # the model is specialised on one structure of varying leaves
+        raise ValueError("simulate_inputs: the batches vary different parameters: "
+                         f"{sorted(set().union(*paths) - set.intersection(*paths))}")
+    model = campaign_model(plan, paths[0]) if paths else plan.model
     total_ticks = plan.n_pre + plan.n_exp
     state = []
     for (varying, pp_var, keys), device in inputs:
@@ -297,8 +302,9 @@ def simulate_inputs(plan, inputs, progress=None, lanes_done=None):
 
 
 def campaign_model(plan, varying):
-    """The model the campaign's lanes run: with spec.tick "specialised", every parameter but the per-lane
-    `varying` leaves compiled in (jaxsim.specialise); "general", the plan's model as it is."""
+    """The model the campaign's lanes run: with spec.tick "specialised", the shared leaves that pay
+    (jaxsim.specialise's PAYING) compiled in, less the per-lane `varying` leaves (a nested dict or paths);
+    "general", the plan's model as it is."""
     if plan.spec.tick != "specialised":
         return plan.model
     from ..specialise import specialise

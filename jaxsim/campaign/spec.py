@@ -389,6 +389,8 @@ class CampaignSpec:
         d = self.to_dict()
         d.pop("chunk_size")
         d.pop("source")
+        if d["tick"] == "general":  # (absent: the hash of results written before the key existed is unchanged)
+            d.pop("tick")
         return d
 
 
@@ -768,6 +770,7 @@ def load_spec(path: str | Path | None = None) -> CampaignSpec:
 def from_dict(d: dict, origin: str = "campaign.json") -> CampaignSpec:
     """The spec written by `CampaignSpec.to_dict` (a results directory's campaign.json)."""
     data = {k: v for k, v in d.items() if k != "source"}
+    data.setdefault("tick", "general")  # written before the key existed: those results ran the general tick
     spec = parse_spec(data, origin)
     return dataclasses.replace(spec, source=d.get("source", origin))
 

@@ -109,8 +109,10 @@ class ScenarioSet:
     """The scenarios of one campaign spec that are simulated (not flagged for the zenith/altitude limits)."""
 
     def __init__(self, spec: CampaignSpec):
+        from ..campaign.runner import campaign_model
         from ..campaign.scenarios import make_plan, profile_constants
         from ..campaign.spec import CampaignError
+        from ..specialise import leaf_paths
 
         while True:  # a stratified set's pool grows until its rarest regime fills (short windows: near_zenith)
             try:
@@ -124,8 +126,11 @@ class ScenarioSet:
         self.ids = np.nonzero(self.plan.simulate)[0]
         if not len(self.ids):
             raise ValueError(f"{spec.source}: no scenario of the space can be simulated")
-        self.model = self.plan.model
         self.constants = Constants(self.plan.params, profile_constants(spec))
+        # The campaign's tick (spec.tick: the shared parameters that pay compiled in, jaxsim.specialise), less
+        # the compensator's levels, which `inputs(exact=True)` makes per scenario.
+        varying = [*leaf_paths(self.inputs(self.ids[:1]).varying), ("derived", "compensator")]
+        self.model = campaign_model(self.plan, varying)
 
     def __len__(self) -> int:
         return len(self.ids)

@@ -7,7 +7,7 @@ import pytest
 from jaxsim.bench import cpu_description, cpu_line, format_report, targets
 from jaxsim.cli import main
 
-TINY = ["--batches", "1,2", "--ticks", "20", "--repeat", "1", "--seconds", "0.02", "--error-batch", "2",
+TINY = ["--batches", "2", "--ticks", "20", "--repeat", "1", "--seconds", "0.02", "--error-batch", "2",
         "--error-ticks", "30", "--devices", "1"]  # 1: no XLA_FLAGS change in the test process
 
 
@@ -16,11 +16,11 @@ def test_bench_json_report(capsys):
     report = json.loads(capsys.readouterr().out)
     rows = report["results"]
     seen = {(r["impl"], r["dtype"], r["batch"]) for r in rows}
-    for batch in (1, 2):
+    for batch in (2,):  # one batch size: every (impl, dtype) compiles its own program
         for dtype in ("float64", "float32"):
             assert {("jax", dtype, batch), ("jax-specialised", dtype, batch), ("numpy-vectorised", dtype, batch)} <= seen
         assert ("numpy-loop", "float64", batch) in seen
-    assert ("numpy-loop", "float32", 1) not in seen  # Python floats are float64
+    assert ("numpy-loop", "float32", 2) not in seen  # Python floats are float64
     for r in rows:
         assert r["scenario_steps_per_s"] > 0 and r["finite"]
         if r["impl"] in ("jax", "jax-specialised"):

@@ -41,7 +41,7 @@ import tempfile
 import time
 
 TARGET_WALL_S = 150.0  # issue 18: 10 000 scenarios x 120 s in <= 150 s on 2 cores, the specialised tick (was 300)
-TICKS = ("general", "specialised")
+TICKS = ("general", "specialised")  # jaxsim.campaign.spec.TICKS, in timing order: the baseline first
 FULL_STEPS = 10_000 * 130_000  # scenario-steps of the full campaign (10 s pre-roll + 120 s, 1 ms ticks)
 NUMPY_PROFILE = "sine-velocity"
 
@@ -172,12 +172,12 @@ def _campaign_lines(c: dict, tick: str) -> list[str]:
 
 def format_report(r: dict) -> str:
     c, npy = r["campaign"], r["numpy"]
-    runs = r.get("runs") or {"specialised": c}
+    runs = r["runs"]
     lines = [
         f"campaign-bench: {c['n_scenarios']} scenarios x ({r['pre_roll_s']:g} s pre-roll + {r['exposure_s']:g} s "
         f"exposure) on micado, default sky sweep, {r['lanes']} lanes, chunks of {c['chunks']['size']}",
         f"  {r['xla']}",
-        f"  machine: {r.get('cpu', '?')}; devices: {', '.join(c['devices'])}",
+        f"  machine: {r['cpu']}; devices: {', '.join(c['devices'])}",
         f"  simulated {c['n_simulated']} (flagged {c['n_flagged']}); pass fraction {100 * (c['pass_fraction'] or 0):.1f} % "
         f"of the scenarios, {100 * (c['pass_probability_sky'] or 0):.1f} % over the sky (strata weighted)",
     ]

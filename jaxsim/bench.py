@@ -285,15 +285,13 @@ def ns_per_step_and_core(r: dict) -> float:
     return 1e9 * max(r.get("workers", 1), r.get("devices", 1)) / r["scenario_steps_per_s"]
 
 
-def _rate(results, impl, dtype, batch):
-    for r in results:
-        if (r["impl"], r["dtype"], r["batch"]) == (impl, dtype, batch):
-            return r["scenario_steps_per_s"]
-    return None
-
-
 def _row(results, impl, dtype, batch):
     return next((r for r in results if (r["impl"], r["dtype"], r["batch"]) == (impl, dtype, batch)), None)
+
+
+def _rate(results, impl, dtype, batch):
+    r = _row(results, impl, dtype, batch)
+    return None if r is None else r["scenario_steps_per_s"]
 
 
 def targets(results) -> dict:

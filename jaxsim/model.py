@@ -36,8 +36,8 @@ class Model(NamedTuple):
     substeps: int  # plant substeps per controller period
     noise: bool  # sensor noise on
     compensation: str  # none | lugre (model-based friction compensation in the torque loop)
-    # Parameters compiled in as constants: (path, dtype, shape, values) per leaf (jaxsim.specialise; empty: every
-    # parameter a run-time argument, the general tick).
+    # Parameters compiled in as constants: (path, dtype, shape, value bytes) per leaf (jaxsim.specialise; empty:
+    # every parameter a run-time argument, the general tick).
     constants: tuple = ()
 
 

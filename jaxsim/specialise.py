@@ -79,7 +79,7 @@ def specialise(model, params, varying=None, only=PAYING):
             continue
         try:
             arr = np.asarray(value)
-        except Exception:  # a tracer: not a shared value
+        except TypeError:  # a tracer (TracerArrayConversionError): not a shared value
             continue
         if arr.dtype.kind != "f" or arr.ndim > 1:
             continue

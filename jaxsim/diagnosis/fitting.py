@@ -465,4 +465,3 @@ def parameter_report(state: FitState) -> dict:
                 slot["value"].append(float(v))
                 slot["std"].append(float(s))
     return report
-
